@@ -1,0 +1,104 @@
+"""Ensemble aggregation rules: the pure math of Table 1 of the DEA paper.
+
+Every function takes ensemble values with the ensemble axis first, ``q[N, ...]``,
+and reduces it away. Nothing here knows about networks or optimisers.
+
+| rule | target reference  Q̄(s', a')              | actor reference  Q̃(s, a) |
+|------|-------------------------------------------|---------------------------|
+| sac  | min_i Q̄_i                                 | min_i Q_i                 |
+| redq | min over a random subset S, |S| = M        | mean_i Q_i                |
+| dea  | mean_i Q̄_i + κ̄ · δ̄                        | mean_i Q_i + κ · δ        |
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+RULES = ("dea", "redq", "sac")
+
+
+def disagreement(q: jax.Array) -> jax.Array:
+    """Ensemble disagreement δ({q_i}) = (1 / C(N, 2)) Σ_{i>j} |q_i − q_j| (paper, Sec. 5).
+
+    Computed in O(N log N) from the sorted values: with q_(0) ≤ … ≤ q_(N−1),
+    Σ_{i>j} |q_i − q_j| = Σ_k (2k − N + 1) q_(k). The result is exactly 0 (and finite)
+    when all members agree. ``q[N, ...] -> [...]``.
+    """
+    n = q.shape[0]
+    if n < 2:
+        raise ValueError(f"disagreement needs an ensemble of at least 2 members, got N={n}")
+    q_sorted = jnp.sort(q, axis=0)
+    weights = (2.0 * jnp.arange(n) - n + 1.0).astype(q.dtype)
+    weights = weights.reshape((n,) + (1,) * (q.ndim - 1))
+    pair_count = n * (n - 1) / 2.0
+    # Rounding can leave a tiny negative value where members agree; δ ≥ 0 by definition.
+    return jnp.maximum(jnp.sum(weights * q_sorted, axis=0) / pair_count, 0.0)
+
+
+def dea(q: jax.Array, kappa: jax.Array) -> jax.Array:
+    """DEA reference: mean_i q_i + κ · δ({q_i}) (paper, Table 1). Differentiable in κ."""
+    return jnp.mean(q, axis=0) + kappa * disagreement(q)
+
+
+def ensemble_min(q: jax.Array) -> jax.Array:
+    """SAC reference: the minimum over all members."""
+    return jnp.min(q, axis=0)
+
+
+def ensemble_mean(q: jax.Array) -> jax.Array:
+    """REDQ actor reference: the mean over all members."""
+    return jnp.mean(q, axis=0)
+
+
+def random_subset_mask(key: jax.Array, ensemble_size: int, subset_size: int) -> jax.Array:
+    """A boolean mask ``[N]`` with exactly ``subset_size`` distinct members set (REDQ's S)."""
+    if not 1 <= subset_size <= ensemble_size:
+        raise ValueError(
+            f"subset_size must be in [1, ensemble_size={ensemble_size}], got {subset_size}"
+        )
+    # A random permutation's first M entries: distinct by construction.
+    chosen = jax.random.permutation(key, ensemble_size)[:subset_size]
+    return jnp.zeros((ensemble_size,), bool).at[chosen].set(True)
+
+
+def subset_min(q: jax.Array, mask: jax.Array) -> jax.Array:
+    """REDQ target reference: min over the members selected by ``mask[N]``."""
+    mask = mask.reshape((q.shape[0],) + (1,) * (q.ndim - 1))
+    return jnp.min(jnp.where(mask, q, jnp.inf), axis=0)
+
+
+def kappa_from_rho(rho: jax.Array) -> jax.Array:
+    """κ = tanh(ρ): the paper's "tangent transformation" into (−1, 1) (Sec. 6)."""
+    return jnp.tanh(rho)
+
+
+def rho_from_kappa(kappa: float) -> jax.Array:
+    """Inverse of :func:`kappa_from_rho`, for initial values κ̄₀ = −0.8, κ₀ = 0."""
+    if not -1.0 < kappa < 1.0:
+        raise ValueError(f"kappa must lie in the open interval (-1, 1), got {kappa}")
+    return jnp.arctanh(jnp.asarray(kappa, jnp.float32))
+
+
+def target_reference(
+    rule: str, q_next: jax.Array, kappa_bar: jax.Array, subset_mask: jax.Array
+) -> jax.Array:
+    """Q̄(s', a') from target-critic values ``q_next[N, B]`` under ``rule``."""
+    if rule == "sac":
+        return ensemble_min(q_next)
+    if rule == "redq":
+        return subset_min(q_next, subset_mask)
+    if rule == "dea":
+        return dea(q_next, kappa_bar)
+    raise ValueError(f"unknown rule {rule!r}; choose one of {', '.join(RULES)}")
+
+
+def actor_reference(rule: str, q: jax.Array, kappa: jax.Array) -> jax.Array:
+    """Q̃(s, a) from active-critic values ``q[N, B]`` under ``rule``."""
+    if rule == "sac":
+        return ensemble_min(q)
+    if rule == "redq":
+        return ensemble_mean(q)
+    if rule == "dea":
+        return dea(q, kappa)
+    raise ValueError(f"unknown rule {rule!r}; choose one of {', '.join(RULES)}")

@@ -1,0 +1,103 @@
+"""Actor (tanh-Gaussian) and ensemble critic, in flax.linen.
+
+Shapes are API: observations ``[B, obs]``, actions ``[B, act]``, ensemble values
+``q[N, B]`` (ensemble axis first, as everywhere in dea_mjx).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOG_STD_MIN = -20.0
+LOG_STD_MAX = 2.0
+
+
+class MLP(nn.Module):
+    """Hidden layers of ``hidden`` units with ReLU, then a linear head of ``out`` units."""
+
+    hidden: Sequence[int]
+    out: int
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        for width in self.hidden:
+            x = nn.Dense(width)(x)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = nn.relu(x)
+        return nn.Dense(self.out)(x)
+
+
+class Actor(nn.Module):
+    """Outputs the mean and clamped log-std of the pre-tanh Gaussian."""
+
+    action_size: int
+    hidden: Sequence[int] = (256, 256)
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        out = MLP(self.hidden, 2 * self.action_size)(obs)
+        mean, log_std = jnp.split(out, 2, axis=-1)
+        return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
+
+
+class Critic(nn.Module):
+    """One Q(s, a) network: ``[B, obs], [B, act] -> [B]``."""
+
+    hidden: Sequence[int] = (256, 256)
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        x = jnp.concatenate([obs, action], axis=-1)
+        return MLP(self.hidden, 1, self.layer_norm)(x)[..., 0]
+
+
+class EnsembleCritic(nn.Module):
+    """N critics as one module via ``nn.vmap``: each member gets its own init; output ``[N, B]``."""
+
+    ensemble_size: int
+    hidden: Sequence[int] = (256, 256)
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        members = nn.vmap(
+            Critic,
+            variable_axes={"params": 0},
+            split_rngs={"params": True},
+            in_axes=None,
+            out_axes=0,
+            axis_size=self.ensemble_size,
+        )
+        return members(self.hidden, self.layer_norm, name="members")(obs, action)
+
+
+def tanh_gaussian_log_prob(mean: jax.Array, log_std: jax.Array, u: jax.Array) -> jax.Array:
+    """log π(tanh(u)) for u ~ N(mean, std), with the tanh change-of-variables correction.
+
+    log(1 − tanh(u)²) = 2 (log 2 − u − softplus(−2u)), the numerically stable form.
+    """
+    gaussian = -0.5 * (((u - mean) / jnp.exp(log_std)) ** 2) - log_std - 0.5 * jnp.log(2 * jnp.pi)
+    correction = 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+    return jnp.sum(gaussian - correction, axis=-1)
+
+
+def sample_action(
+    actor: Actor, params, obs: jax.Array, key: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """a = tanh(u), u ~ N(mean, std), reparameterised; returns ``(a[B, act], log_prob[B])``."""
+    mean, log_std = actor.apply(params, obs)
+    u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
+    return jnp.tanh(u), tanh_gaussian_log_prob(mean, log_std, u)
+
+
+def deterministic_action(actor: Actor, params, obs: jax.Array) -> jax.Array:
+    """The evaluation action tanh(mean)."""
+    mean, _ = actor.apply(params, obs)
+    return jnp.tanh(mean)

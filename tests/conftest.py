@@ -1,0 +1,27 @@
+"""Shared test setup: CPU only, and small helpers."""
+
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import pytest  # noqa: E402
+
+from dea_mjx.learner import Batch  # noqa: E402
+
+
+def random_batch(key, batch_size=32, obs_size=5, action_size=2, terminal_rate=0.2) -> Batch:
+    k = jax.random.split(key, 5)
+    return Batch(
+        obs=jax.random.normal(k[0], (batch_size, obs_size)),
+        action=jnp.tanh(jax.random.normal(k[1], (batch_size, action_size))),
+        reward=jax.random.normal(k[2], (batch_size,)),
+        next_obs=jax.random.normal(k[3], (batch_size, obs_size)),
+        terminated=(jax.random.uniform(k[4], (batch_size,)) < terminal_rate).astype(jnp.float32),
+    )
+
+
+@pytest.fixture
+def batch():
+    return random_batch(jax.random.PRNGKey(7))

@@ -1,0 +1,72 @@
+"""Hand-checkable math of the aggregation rules (paper Table 1 and Sec. 5)."""
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dea_mjx import aggregation as agg
+
+
+def brute_force_disagreement(q):
+    q = np.asarray(q, np.float64)
+    n = q.shape[0]
+    pairs = list(itertools.combinations(range(n), 2))
+    return sum(np.abs(q[i] - q[j]) for i, j in pairs) / len(pairs)
+
+
+@pytest.mark.parametrize("n", [2, 3, 10])
+def test_disagreement_matches_pairwise_loop(n):
+    q = jax.random.normal(jax.random.PRNGKey(n), (n, 4, 6)) * 3.0
+    np.testing.assert_allclose(agg.disagreement(q), brute_force_disagreement(q), rtol=1e-5, atol=1e-5)
+
+
+def test_disagreement_hand_values():
+    q = jnp.array([[1.0], [4.0], [0.0]])  # pairs: 3, 1, 4 -> mean 8/3
+    np.testing.assert_allclose(agg.disagreement(q), [8.0 / 3.0], rtol=1e-6)
+    assert float(agg.disagreement(jnp.full((5, 1), 2.5))[0]) == 0.0
+
+
+def test_disagreement_rejects_single_member():
+    with pytest.raises(ValueError, match="at least 2"):
+        agg.disagreement(jnp.ones((1, 3)))
+
+
+def test_dea_with_two_members_and_minus_half_is_min():
+    q = jax.random.normal(jax.random.PRNGKey(0), (2, 1000)) * 10.0
+    np.testing.assert_allclose(agg.dea(q, -0.5), jnp.min(q, axis=0), atol=1e-5)
+    np.testing.assert_allclose(agg.dea(q, 0.0), jnp.mean(q, axis=0), atol=1e-6)
+    np.testing.assert_allclose(agg.dea(q, 0.5), jnp.max(q, axis=0), atol=1e-5)
+
+
+def test_dea_gradient_in_kappa_is_disagreement():
+    q = jax.random.normal(jax.random.PRNGKey(1), (4, 3))
+    grad = jax.grad(lambda k: jnp.sum(agg.dea(q, k)))(0.3)
+    np.testing.assert_allclose(grad, jnp.sum(agg.disagreement(q)), rtol=1e-5)
+
+
+def test_rules_table():
+    q = jnp.array([[1.0, 5.0], [3.0, 2.0], [2.0, 9.0]])
+    mask = jnp.array([True, False, True])
+    np.testing.assert_allclose(agg.target_reference("sac", q, 0.0, mask), [1.0, 2.0])
+    np.testing.assert_allclose(agg.target_reference("redq", q, 0.0, mask), [1.0, 5.0])
+    np.testing.assert_allclose(agg.actor_reference("redq", q, 0.0), [2.0, 16.0 / 3.0], rtol=1e-6)
+    np.testing.assert_allclose(agg.actor_reference("sac", q, 0.0), [1.0, 2.0])
+    with pytest.raises(ValueError, match="unknown rule 'td3'"):
+        agg.actor_reference("td3", q, 0.0)
+
+
+def test_redq_subset_has_distinct_members_and_changes():
+    masks = [agg.random_subset_mask(jax.random.PRNGKey(i), 10, 2) for i in range(20)]
+    assert all(int(m.sum()) == 2 for m in masks)
+    assert len({tuple(np.asarray(m)) for m in masks}) > 5
+
+
+def test_kappa_parameterisation_round_trip_and_bounds():
+    for kappa in (-0.8, 0.0, 0.5):
+        np.testing.assert_allclose(agg.kappa_from_rho(agg.rho_from_kappa(kappa)), kappa, atol=1e-6)
+    assert float(agg.kappa_from_rho(jnp.array(50.0))) <= 1.0
+    with pytest.raises(ValueError, match="open interval"):
+        agg.rho_from_kappa(1.0)

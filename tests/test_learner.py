@@ -1,0 +1,201 @@
+"""Algorithm 1's update: the κ gradients, the SAC identity, trace-once and learning sanity."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import random_batch
+
+from dea_mjx import aggregation as agg
+from dea_mjx.learner import (
+    LearnerSpec,
+    kappa_bar_loss,
+    kappa_loss,
+    make_learner,
+)
+
+GAMMA = 0.99
+
+
+def hand_batch():
+    """Four samples: two terminal, residual signs mixed, and one zero disagreement."""
+    q_tilde = jnp.array([1.0, 2.0, -1.0, 0.5])
+    reward = jnp.array([0.5, 3.0, 0.0, 1.0])
+    terminated = jnp.array([0.0, 1.0, 0.0, 1.0])
+    log_prob = jnp.array([-1.0, 0.2, 0.0, -0.5])
+    m_bar = jnp.array([0.3, 1.0, -2.0, 0.0])
+    d_bar = jnp.array([0.2, 0.5, 1.0, 0.0])
+    return q_tilde, reward, terminated, log_prob, m_bar, d_bar
+
+
+def test_kappa_bar_gradient_is_the_closed_form():
+    q_tilde, reward, terminated, log_prob, m_bar, d_bar = hand_batch()
+    alpha, rho_bar = 0.7, jnp.arctanh(-0.8)
+    discount = GAMMA * (1.0 - terminated)
+    base = reward - discount * alpha * log_prob
+    grad = jax.grad(lambda r: kappa_bar_loss(r, q_tilde, base, m_bar, d_bar, discount)[0])(rho_bar)
+    y = base + discount * (m_bar + jnp.tanh(rho_bar) * d_bar)
+    closed = -GAMMA * jnp.mean((1.0 - terminated) * jnp.sign(q_tilde - y)) * (1 - jnp.tanh(rho_bar) ** 2)
+    assert np.isfinite(float(grad))
+    np.testing.assert_allclose(grad, closed, rtol=1e-6)
+    # Worked by hand: y = [0.5+.99*(.7+.3-.64*... )] -> signs (+?); check the mask explicitly:
+    # the terminal samples (1, 3) contribute 0, samples 0 and 2 contribute -γ·sign each.
+    signs = np.sign(np.asarray(q_tilde - y))
+    expected = -GAMMA * (signs[0] + signs[2]) / 4 * (1 - 0.8**2)
+    np.testing.assert_allclose(grad, expected, rtol=1e-5)
+
+
+def test_kappa_bar_gradient_equals_autodiff_of_literal_loss_where_defined():
+    key = jax.random.PRNGKey(3)
+    k = jax.random.split(key, 5)
+    q_tilde = jax.random.normal(k[0], (64,))
+    base = jax.random.normal(k[1], (64,))
+    m_bar = jax.random.normal(k[2], (64,))
+    d_bar = jax.random.uniform(k[3], (64,), minval=0.1, maxval=2.0)
+    discount = GAMMA * (jax.random.uniform(k[4], (64,)) > 0.3)
+
+    def literal(rho_bar):
+        y = base + discount * (m_bar + jnp.tanh(rho_bar) * d_bar)
+        return jnp.mean(jnp.abs(q_tilde - y) / d_bar)
+
+    rho_bar = jnp.array(-0.4)
+    ours = kappa_bar_loss(rho_bar, q_tilde, base, m_bar, d_bar, discount)[0]
+    np.testing.assert_allclose(ours, literal(rho_bar), rtol=1e-6)
+    np.testing.assert_allclose(
+        jax.grad(lambda r: kappa_bar_loss(r, q_tilde, base, m_bar, d_bar, discount)[0])(rho_bar),
+        jax.grad(literal)(rho_bar),
+        rtol=1e-5,
+    )
+
+
+def test_kappa_gradient_is_the_closed_form_and_finite_at_zero_disagreement():
+    m = jnp.array([1.0, 2.0, 0.0, 3.0])
+    d = jnp.array([0.5, 0.0, 2.0, 1.0])  # sample 1: δ = 0
+    y = jnp.array([2.0, 1.0, -1.0, 3.5])
+    rho = jnp.array(0.3)
+    loss, _ = kappa_loss(rho, m, d, y)
+    grad = jax.grad(lambda r: kappa_loss(r, m, d, y)[0])(rho)
+    residual = m + jnp.tanh(rho) * d - y
+    assert np.isfinite(float(loss)) and np.isfinite(float(grad))
+    np.testing.assert_allclose(grad, jnp.mean(jnp.sign(residual)) * (1 - jnp.tanh(rho) ** 2), rtol=1e-6)
+    # By hand: residuals ≈ [-0.85, 1.0, 1.58, -0.21] -> signs [-1, 1, 1, -1] -> mean 0.
+    np.testing.assert_allclose(grad, 0.0, atol=1e-7)
+
+
+def test_zero_disagreement_update_is_finite():
+    """Identical members (all δ = 0) must still give a finite DEA update."""
+    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=3, hidden=(16, 16))
+    learner = make_learner(spec)
+    state = learner.init(jax.random.PRNGKey(0))
+    same = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], x.shape), state.critic_params)
+    state = state.replace(critic_params=same, target_params=same)
+    new_state, metrics = jax.jit(learner.update)(state, random_batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
+    assert float(metrics["ensemble/target_disagreement"]) == 0.0
+    for leaf in jax.tree.leaves((new_state, metrics)):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+def _update(rule, batch, key, **kw):
+    spec = LearnerSpec(obs_size=5, action_size=2, rule=rule, ensemble_size=2, hidden=(32, 32), **kw)
+    learner = make_learner(spec)
+    state = learner.init(jax.random.PRNGKey(0))
+    return learner.update(state, batch, key)
+
+
+def test_dea_with_frozen_minus_half_is_sac(batch):
+    key = jax.random.PRNGKey(11)
+    sac_state, sac_m = _update("sac", batch, key)
+    dea_state, dea_m = _update(
+        "dea", batch, key, learn_kappa=False, kappa_bar_init=-0.5, kappa_init=-0.5
+    )
+    np.testing.assert_allclose(dea_m["critic/target_mean"], sac_m["critic/target_mean"], rtol=1e-5)
+    np.testing.assert_allclose(dea_m["critic/loss"], sac_m["critic/loss"], rtol=1e-5)
+    np.testing.assert_allclose(dea_m["actor/loss"], sac_m["actor/loss"], rtol=1e-5, atol=1e-6)
+    for a, b in zip(jax.tree.leaves(dea_state.critic_params), jax.tree.leaves(sac_state.critic_params)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    for a, b in zip(jax.tree.leaves(dea_state.actor_params), jax.tree.leaves(sac_state.actor_params)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_dea_with_frozen_zero_actor_kappa_is_redq_actor(batch):
+    # Their critic targets differ (subset min vs mean + κ̄δ̄), so freeze the critics to
+    # compare the actor reference alone: mean_i Q_i = mean + 0·δ.
+    key = jax.random.PRNGKey(5)
+    _, redq_m = _update("redq", batch, key, critic_lr=0.0)
+    _, dea_m = _update("dea", batch, key, learn_kappa=False, kappa_init=0.0, critic_lr=0.0)
+    np.testing.assert_allclose(dea_m["actor/loss"], redq_m["actor/loss"], rtol=1e-5, atol=1e-6)
+
+
+def test_frozen_kappa_stays_put(batch):
+    state, metrics = _update("dea", batch, jax.random.PRNGKey(0), learn_kappa=False)
+    np.testing.assert_allclose(metrics["kappa/bar"], -0.8, atol=1e-6)
+    np.testing.assert_allclose(metrics["kappa/actor"], 0.0, atol=1e-7)
+
+
+def test_redq_target_subset_changes_between_updates(batch):
+    spec = LearnerSpec(obs_size=5, action_size=2, rule="redq", ensemble_size=10, hidden=(16, 16))
+    learner = make_learner(spec)
+    state = learner.init(jax.random.PRNGKey(0))
+    targets = {float(learner.update(state, batch, jax.random.PRNGKey(i))[1]["critic/target_mean"]) for i in range(8)}
+    assert len(targets) > 1  # a different S (and a') per update key
+
+
+@pytest.mark.parametrize("n", [2, 10])
+def test_update_traces_once_and_members_differ(n, batch):
+    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=n, hidden=(32, 32))
+    learner = make_learner(spec)
+    state = learner.init(jax.random.PRNGKey(0))
+    kernel = state.critic_params["params"]["members"]["MLP_0"]["Dense_0"]["kernel"]
+    assert kernel.shape[0] == n
+    assert not np.allclose(kernel[0], kernel[1])
+    traces = []
+
+    def counted(state, batch, key):
+        traces.append(1)
+        return learner.update(state, batch, key)
+
+    update = jax.jit(counted)
+    for i in range(3):
+        state, metrics = update(state, batch, jax.random.PRNGKey(i))
+    assert len(traces) == 1
+    assert int(state.step) == 3
+    for name in ("critic/loss", "critic/q_mean", "kappa/bar", "kappa/actor", "alpha/value",
+                 "actor/entropy", "ensemble/disagreement"):
+        assert np.isfinite(float(metrics[name])), name
+
+
+def test_policy_delay_updates_actor_every_kth_step(batch):
+    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=2, hidden=(16,), policy_delay=3)
+    learner = make_learner(spec)
+    state = learner.init(jax.random.PRNGKey(0))
+    update = jax.jit(learner.update)
+    changed = []
+    for i in range(6):
+        new_state, _ = update(state, batch, jax.random.PRNGKey(i))
+        before = jax.tree.leaves(state.actor_params)[0]
+        changed.append(not np.allclose(before, jax.tree.leaves(new_state.actor_params)[0]))
+        state = new_state
+    assert changed == [True, False, False, True, False, False]
+
+
+def test_learning_sanity_on_fixed_dataset():
+    """A few hundred updates: the critic loss falls and κ̄ (κ) move down (up) as sign(Q̃ − y) < 0 dictates."""
+    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=5, hidden=(64, 64), kappa_lr=1e-2)
+    learner = make_learner(spec)
+    state = learner.init(jax.random.PRNGKey(0))
+    data = random_batch(jax.random.PRNGKey(1), batch_size=256, terminal_rate=0.0)
+    data = data._replace(reward=1.0 + 0.1 * data.reward)  # positive rewards: y above Q̃ early on
+
+    @jax.jit
+    def run(state, key):
+        def body(state, key):
+            return learner.update(state, data, key)
+        return jax.lax.scan(body, state, jax.random.split(key, 300))
+
+    state, metrics = run(state, jax.random.PRNGKey(2))
+    loss = np.asarray(metrics["critic/loss"])
+    assert loss[-20:].mean() < 0.5 * loss[:20].mean()
+    # Early residuals are negative (y exceeds Q̃), so κ̄ is pushed down and κ up.
+    assert float(metrics["kappa/bar_residual"][0]) < 0 and float(metrics["kappa/actor_residual"][0]) < 0
+    assert float(agg.kappa_from_rho(state.rho_bar)) < -0.8
+    assert float(agg.kappa_from_rho(state.rho)) > 0.0
