@@ -1,0 +1,28 @@
+"""The task suite: every task by name, behind one batched interface per backend.
+
+    from envs import make_mjx, make_host, get_task
+    env = make_mjx("cheetah-run", num_envs=1024)        # pure functions, jittable
+    env = make_host("Hopper-v5", seeds=[0, 1, 2])       # CPU MuJoCo, numpy in/out
+"""
+
+from envs.mjx import EnvStep, MjxVecEnv
+from envs.tasks import BACKENDS, TASKS, Task, TaskError, get_task, resolve_backend, table
+
+__all__ = ["BACKENDS", "TASKS", "EnvStep", "MjxVecEnv", "Task", "TaskError", "get_task",
+           "make_host", "make_mjx", "resolve_backend", "table"]
+
+
+def make_mjx(name: str, num_envs: int, episode_length: int | None = None,
+             action_repeat: int | None = None) -> MjxVecEnv:
+    task = get_task(name)
+    resolve_backend(task, "mjx")
+    return MjxVecEnv(task, num_envs, episode_length, action_repeat)
+
+
+def make_host(name: str, seeds: list[int], episode_length: int | None = None,
+              action_repeat: int | None = None):
+    from envs.host import HostVecEnv
+
+    task = get_task(name)
+    resolve_backend(task, "host")
+    return HostVecEnv(task, seeds, episode_length, action_repeat)

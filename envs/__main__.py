@@ -1,0 +1,5 @@
+"""`python -m envs`: print the task table."""
+
+from envs.tasks import table
+
+print(table())

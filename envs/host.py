@@ -1,0 +1,125 @@
+"""Host backend: N CPU MuJoCo envs (Gymnasium v5 or dm_control) stepped from numpy actions.
+
+The faithful protocol steps one env per seed, so N = seeds × envs per seed is small and a
+plain loop over envs is the cheapest thing there is: each adapter below calls the
+upstream env directly and only copies observations into preallocated arrays.
+Actions arrive in [−1, 1] and are rescaled to each env's bounds.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from envs.mjx import EnvStep
+from envs.tasks import Task
+
+# dm_control picks a renderer at import; we never render, and CI has no display.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def rescale(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Maps [−1, 1] to [low, high] affinely (clipping first)."""
+    action = np.clip(action, -1.0, 1.0)
+    return low + 0.5 * (action + 1.0) * (high - low)
+
+
+class GymnasiumEnv:
+    """One Gymnasium MuJoCo v5 env; the time limit comes from our episode length."""
+
+    def __init__(self, task: Task, seed: int, episode_length: int):
+        import gymnasium as gym
+
+        # disable_env_checker: the checker re-validates every step; the task is known-good.
+        self.env = gym.make(task.gymnasium_id, max_episode_steps=episode_length,
+                            disable_env_checker=True)
+        self.low = self.env.action_space.low.astype(np.float64)
+        self.high = self.env.action_space.high.astype(np.float64)
+        self.seed = seed
+
+    def reset(self, first: bool) -> np.ndarray:
+        obs, _ = self.env.reset(seed=self.seed if first else None)
+        return obs
+
+    def step(self, action: np.ndarray):
+        obs, reward, terminated, truncated, _ = self.env.step(rescale(action, self.low, self.high))
+        return obs, float(reward), bool(terminated), bool(truncated and not terminated)
+
+
+def flatten_observation(observation) -> np.ndarray:
+    """dm_control's ordered observation dict as one flat vector (spec order)."""
+    return np.concatenate([np.asarray(v, np.float64).ravel() for v in observation.values()])
+
+
+class DmControlEnv:
+    """One dm_control suite env. ``last()`` with discount 0 is termination, else truncation."""
+
+    def __init__(self, task: Task, seed: int, episode_length: int):
+        from dm_control import suite
+
+        domain, name = task.dm_control
+        self.env = suite.load(domain, name, task_kwargs={"random": seed, "time_limit": float("inf")})
+        spec = self.env.action_spec()
+        self.low, self.high = spec.minimum.astype(np.float64), spec.maximum.astype(np.float64)
+        self.episode_length = episode_length
+        self.t = 0
+
+    def reset(self, first: bool) -> np.ndarray:
+        self.t = 0
+        return flatten_observation(self.env.reset().observation)
+
+    def step(self, action: np.ndarray):
+        ts = self.env.step(rescale(action, self.low, self.high))
+        self.t += 1
+        terminated = ts.last() and ts.discount == 0.0
+        truncated = not terminated and self.t >= self.episode_length
+        return flatten_observation(ts.observation), float(ts.reward or 0.0), terminated, truncated
+
+
+class HostVecEnv:
+    """``num_envs`` host envs with auto-reset; env i is seeded with ``seeds[i]``."""
+
+    def __init__(self, task: Task, seeds: list[int], episode_length: int | None = None,
+                 action_repeat: int | None = None):
+        self.task = task
+        self.num_envs = len(seeds)
+        self.episode_length = episode_length or task.episode_length
+        self.action_repeat = action_repeat or task.action_repeat
+        make = GymnasiumEnv if task.gymnasium_id is not None else DmControlEnv
+        # The time limit counts agent steps; the upstream env sees physics steps.
+        limit = self.episode_length * self.action_repeat
+        self.envs = [make(task, s, limit) for s in seeds]
+        self.obs_size, self.action_size = task.obs_size, task.action_size
+        self._obs = np.zeros((self.num_envs, self.obs_size), np.float32)
+        self._t = np.zeros(self.num_envs, np.int64)
+
+    def reset(self) -> np.ndarray:
+        for i, env in enumerate(self.envs):
+            self._obs[i] = env.reset(first=True)
+        self._t[:] = 0
+        return self._obs.copy()
+
+    def step(self, action: np.ndarray) -> EnvStep:
+        action = np.asarray(action, np.float64)
+        n = self.num_envs
+        obs, next_obs = np.empty((n, self.obs_size), np.float32), np.empty((n, self.obs_size), np.float32)
+        reward = np.zeros(n, np.float32)
+        terminated, truncated = np.zeros(n, bool), np.zeros(n, bool)
+        for i, env in enumerate(self.envs):
+            r_sum, term, trunc = 0.0, False, False
+            for _ in range(self.action_repeat):
+                o, r, term, trunc = env.step(action[i])
+                r_sum += r
+                if term or trunc:
+                    break
+            self._t[i] += 1
+            if not term and self._t[i] >= self.episode_length:
+                trunc = True
+            next_obs[i], reward[i], terminated[i], truncated[i] = o, r_sum, term, trunc
+            if term or trunc:
+                o = env.reset(first=False)
+                self._t[i] = 0
+            obs[i] = o
+        self._obs = obs
+        return EnvStep(obs, next_obs, reward, terminated, truncated)

@@ -1,0 +1,126 @@
+"""MJX backend: a batch of Brax / Playground envs as pure, jittable functions.
+
+``reset(key) -> (state, obs)`` and ``step(state, action) -> (state, EnvStep)`` run inside the
+trainer's ``lax.scan``. Auto-reset happens here rather than in Brax's or Playground's
+wrappers because both lose what off-policy learning needs: Playground's auto-reset drops the
+final observation (its issue #305) and Brax's episode wrapper folds truncation into ``done``.
+We keep the observation *before* the reset and separate ``terminated`` from ``truncated``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+from envs.tasks import Task
+
+
+class EnvStep(NamedTuple):
+    """What one vector step returns, leading axis E (envs)."""
+
+    obs: jax.Array  # [E, obs] observation to act on next (after auto-reset)
+    next_obs: jax.Array  # [E, obs] the true s' of this transition (before auto-reset)
+    reward: jax.Array  # [E]
+    terminated: jax.Array  # [E] bool: episode ended by the task (no bootstrap)
+    truncated: jax.Array  # [E] bool: episode cut by the time limit (bootstrap from next_obs)
+
+
+@flax.struct.dataclass
+class MjxState:
+    inner: Any  # the upstream env state (Brax or Playground), batched over envs
+    key: jax.Array  # [E] one key per env, for its next reset
+    t: jax.Array  # [E] steps taken in the current episode (agent steps)
+    episode_return: jax.Array  # [E] return so far in the current episode
+
+
+def load_upstream(task: Task):
+    """The upstream single env of a task: a Brax env or a Playground env with the JAX impl."""
+    if task.brax_name is not None:
+        from brax import envs as brax_envs
+
+        return brax_envs.get_environment(task.brax_name, backend="mjx")
+    if task.playground_name is not None:
+        from mujoco_playground import registry
+
+        # Playground defaults to the Warp implementation on GPU; we run its pure-JAX one.
+        return registry.load(task.playground_name, config_overrides={"impl": "jax"})
+    raise ValueError(f"env {task.name!r} has no mjx implementation")
+
+
+class MjxVecEnv:
+    """``num_envs`` copies of one MJX task, stepped together with ``vmap``."""
+
+    def __init__(self, task: Task, num_envs: int, episode_length: int | None = None,
+                 action_repeat: int | None = None):
+        self.task = task
+        self.env = load_upstream(task)
+        self.num_envs = num_envs
+        self.episode_length = episode_length or task.episode_length
+        self.action_repeat = action_repeat or task.action_repeat
+        self.obs_size = task.obs_size
+        self.action_size = task.action_size
+
+    def _reset_all(self, keys: jax.Array):
+        inner = jax.vmap(self.env.reset)(keys)
+        return inner
+
+    def reset(self, key: jax.Array) -> tuple[MjxState, jax.Array]:
+        k_envs, k_next = jax.random.split(key)
+        inner = self._reset_all(jax.random.split(k_envs, self.num_envs))
+        state = MjxState(
+            inner=inner,
+            key=jax.random.split(k_next, self.num_envs),
+            t=jnp.zeros((self.num_envs,), jnp.int32),
+            episode_return=jnp.zeros((self.num_envs,)),
+        )
+        return state, inner.obs
+
+    def _physics_step(self, inner, action):
+        """One agent step: ``action_repeat`` physics steps, rewards summed, stop at termination."""
+
+        def repeat(carry, _):
+            inner, reward, done = carry
+            nxt = jax.vmap(self.env.step)(inner, action)
+            # An env that terminated inside the repeat keeps its terminal state.
+            keep = done.astype(bool)
+            nxt = jax.tree.map(
+                lambda a, b: jnp.where(keep.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), inner, nxt
+            )
+            return (nxt, reward + jnp.where(keep, 0.0, nxt.reward), jnp.maximum(done, nxt.done)), None
+
+        if self.action_repeat == 1:
+            nxt = jax.vmap(self.env.step)(inner, action)
+            return nxt, nxt.reward, nxt.done
+        zeros = jnp.zeros((self.num_envs,))
+        (nxt, reward, done), _ = jax.lax.scan(repeat, (inner, zeros, zeros), None, self.action_repeat)
+        return nxt, reward, done
+
+    def step(self, state: MjxState, action: jax.Array) -> tuple[MjxState, EnvStep]:
+        assert action.shape == (self.num_envs, self.action_size), action.shape
+        inner, reward, done = self._physics_step(state.inner, jnp.clip(action, -1.0, 1.0))
+        t = state.t + 1
+        terminated = done.astype(bool)
+        truncated = (t >= self.episode_length) & ~terminated
+        finished = terminated | truncated
+        next_obs = inner.obs
+
+        split = jax.vmap(jax.random.split)(state.key)
+        reset_keys, keys = split[:, 0], split[:, 1]
+
+        # Resetting costs about a step; skip it when no env finished (most steps).
+        def with_reset(inner):
+            fresh = self._reset_all(reset_keys)
+            pick = lambda f, o: jnp.where(finished.reshape((-1,) + (1,) * (o.ndim - 1)), f, o)
+            return jax.tree.map(pick, fresh, inner)
+
+        inner = jax.lax.cond(jnp.any(finished), with_reset, lambda inner: inner, inner)
+        new_state = MjxState(
+            inner=inner,
+            key=jnp.where(finished[:, None], keys, state.key),
+            t=jnp.where(finished, 0, t),
+            episode_return=jnp.where(finished, 0.0, state.episode_return + reward),
+        )
+        return new_state, EnvStep(inner.obs, next_obs, reward, terminated, truncated)

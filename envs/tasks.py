@@ -1,0 +1,109 @@
+"""The task table: every task dea_mjx trains on, by name, with the backends it supports.
+
+The sizes here are facts of the upstream tasks; ``tests/test_envs.py`` checks them against
+the real builders, so the table (``python -m envs``) stays honest without building every env.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+BACKENDS = ("mjx", "host")
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    backends: tuple[str, ...]  # the first one is the default
+    obs_size: int
+    action_size: int
+    source: str
+    episode_length: int = 1000
+    action_repeat: int = 1
+    brax_name: str | None = None  # Brax env (backend="mjx")
+    playground_name: str | None = None  # MuJoCo Playground dm_control_suite port
+    gymnasium_id: str | None = None  # Gymnasium MuJoCo v5
+    dm_control: tuple[str, str] | None = None  # (domain, task) of the dm_control suite
+
+    @property
+    def default_backend(self) -> str:
+        return self.backends[0]
+
+
+def _gym(name: str, obs: int, act: int) -> Task:
+    return Task(name, ("host",), obs, act, "Gymnasium 1.x MuJoCo v5", gymnasium_id=name)
+
+
+def _dmc(name: str, obs: int, act: int, playground: str | None) -> Task:
+    domain, task = name.split("-")
+    if playground is None:
+        return Task(name, ("host",), obs, act, "dm_control suite", dm_control=(domain, task))
+    return Task(
+        name, ("mjx", "host"), obs, act, "Playground dm_control_suite (mjx) / dm_control suite (host)",
+        playground_name=playground, dm_control=(domain, task),
+    )
+
+
+def _brax(name: str, obs: int, act: int) -> Task:
+    return Task(name, ("mjx",), obs, act, "Brax envs, backend=mjx", brax_name=name)
+
+
+TASKS: dict[str, Task] = {
+    t.name: t
+    for t in (
+        _gym("Ant-v5", 105, 8),
+        _gym("HalfCheetah-v5", 17, 6),
+        _gym("Hopper-v5", 11, 3),
+        _gym("Humanoid-v5", 348, 17),
+        _gym("Walker2d-v5", 17, 6),
+        _gym("InvertedPendulum-v5", 4, 1),
+        _dmc("cheetah-run", 17, 6, "CheetahRun"),
+        _dmc("hopper-hop", 15, 4, "HopperHop"),
+        _dmc("hopper-stand", 15, 4, "HopperStand"),
+        _dmc("humanoid-run", 67, 21, "HumanoidRun"),
+        _dmc("humanoid-stand", 67, 21, "HumanoidStand"),
+        _dmc("humanoid-walk", 67, 21, "HumanoidWalk"),
+        _dmc("walker-run", 24, 6, "WalkerRun"),
+        _dmc("cartpole-balance", 5, 1, "CartpoleBalance"),
+        _dmc("quadruped-run", 78, 12, None),
+        _dmc("quadruped-walk", 78, 12, None),
+        _brax("ant", 27, 8),
+        _brax("halfcheetah", 17, 6),
+        _brax("hopper", 11, 3),
+        _brax("humanoid", 244, 17),
+        _brax("walker2d", 17, 6),
+    )
+}
+
+
+class TaskError(ValueError):
+    """A task or backend that does not exist; the message lists the valid choices."""
+
+
+def get_task(name: str) -> Task:
+    if name not in TASKS:
+        raise TaskError(f"unknown env {name!r}; choose one of: {', '.join(TASKS)}")
+    return TASKS[name]
+
+
+def resolve_backend(task: Task, backend: str | None) -> str:
+    """The backend to use: the task's default when ``backend`` is empty, else a checked choice."""
+    if not backend:
+        return task.default_backend
+    if backend not in BACKENDS:
+        raise TaskError(f"unknown backend {backend!r}; choose one of: {', '.join(BACKENDS)}")
+    if backend not in task.backends:
+        raise TaskError(
+            f"env {task.name!r} has no {backend!r} backend; it supports: {', '.join(task.backends)}"
+        )
+    return backend
+
+
+def table() -> str:
+    """The task table as aligned text (``python -m envs``)."""
+    rows = [("name", "backends", "obs", "act", "episode", "source")]
+    for t in TASKS.values():
+        rows.append((t.name, ",".join(t.backends), str(t.obs_size), str(t.action_size),
+                     f"{t.episode_length}x{t.action_repeat}", t.source))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)

@@ -1,0 +1,130 @@
+"""The task suite: sizes, bit-for-bit host adapters, termination vs truncation, mjx in a scan."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs import TASKS, TaskError, get_task, make_host, make_mjx, resolve_backend, table
+from envs.host import flatten_observation, rescale
+
+
+def test_unknown_task_and_backend_errors_list_choices():
+    with pytest.raises(TaskError, match="unknown env 'hoper-v5'; choose one of: Ant-v5"):
+        get_task("hoper-v5")
+    with pytest.raises(TaskError, match="has no 'mjx' backend; it supports: host"):
+        resolve_backend(get_task("Hopper-v5"), "mjx")
+    with pytest.raises(TaskError, match="unknown backend 'gpu'"):
+        resolve_backend(get_task("ant"), "gpu")
+    assert resolve_backend(get_task("cheetah-run"), "") == "mjx"
+
+
+def test_table_lists_every_task():
+    text = table()
+    for name in TASKS:
+        assert name in text
+    assert len(TASKS) == 21
+
+
+@pytest.mark.parametrize("name", ["Hopper-v5", "Humanoid-v5", "cheetah-run", "quadruped-run", "InvertedPendulum-v5"])
+def test_host_sizes_match_table(name):
+    env = make_host(name, seeds=[0, 1])
+    obs = env.reset()
+    task = get_task(name)
+    assert obs.shape == (2, task.obs_size)
+    step = env.step(np.zeros((2, task.action_size)))
+    assert step.obs.shape == step.next_obs.shape == (2, task.obs_size)
+    assert step.reward.shape == step.terminated.shape == step.truncated.shape == (2,)
+
+
+def test_gymnasium_adapter_is_bit_for_bit_raw_gymnasium():
+    import gymnasium as gym
+
+    env = make_host("Hopper-v5", seeds=[3])
+    raw = gym.make("Hopper-v5")
+    obs, raw_obs = env.reset(), raw.reset(seed=3)[0]
+    np.testing.assert_array_equal(obs[0], raw_obs.astype(np.float32))
+    actions = np.random.default_rng(0).uniform(-1, 1, (50, 3))
+    for a in actions:
+        step = env.step(a[None])
+        raw_obs, raw_r, raw_term, _, _ = raw.step(a)
+        np.testing.assert_array_equal(step.next_obs[0], raw_obs.astype(np.float32))
+        assert step.reward[0] == np.float32(raw_r)
+        assert step.terminated[0] == raw_term
+        if raw_term:
+            break
+
+
+def test_dm_control_adapter_is_bit_for_bit_raw_dm_control():
+    from dm_control import suite
+
+    env = make_host("cheetah-run", seeds=[5])
+    raw = suite.load("cheetah", "run", task_kwargs={"random": 5})
+    obs, ts = env.reset(), raw.reset()
+    np.testing.assert_array_equal(obs[0], flatten_observation(ts.observation).astype(np.float32))
+    for a in np.random.default_rng(1).uniform(-1, 1, (30, 6)):
+        step = env.step(a[None])
+        ts = raw.step(a)
+        np.testing.assert_array_equal(step.next_obs[0], flatten_observation(ts.observation).astype(np.float32))
+        assert step.reward[0] == np.float32(ts.reward)
+
+
+def test_host_truncation_keeps_final_observation_and_is_not_termination():
+    env = make_host("cheetah-run", seeds=[0], episode_length=10)
+    env.reset()
+    for t in range(10):
+        step = env.step(np.full((1, 6), 0.5))
+    assert step.truncated[0] and not step.terminated[0]
+    # next_obs is the final observation of the episode, obs the first of the next one.
+    assert not np.allclose(step.next_obs, step.obs)
+    assert not env.step(np.zeros((1, 6))).truncated[0]
+
+
+def test_gymnasium_hopper_falling_terminates():
+    env = make_host("Hopper-v5", seeds=[0])
+    env.reset()
+    for t in range(1000):
+        step = env.step(np.array([[1.0, -1.0, 1.0]]))
+        if step.terminated[0]:
+            break
+    assert step.terminated[0] and not step.truncated[0]
+
+
+def test_rescale_maps_unit_box_to_bounds():
+    low, high = np.array([-0.4, 0.0]), np.array([0.4, 2.0])
+    np.testing.assert_allclose(rescale(np.array([-1.0, 1.0]), low, high), [-0.4, 2.0])
+    np.testing.assert_allclose(rescale(np.array([0.0, 5.0]), low, high), [0.0, 2.0])
+
+
+@pytest.mark.parametrize("name", ["cartpole-balance", "ant"])
+def test_mjx_step_traces_once_in_scan_with_two_envs(name):
+    env = make_mjx(name, num_envs=2, episode_length=7)
+    task = get_task(name)
+    traces = []
+
+    @jax.jit
+    def rollout(key):
+        state, obs = env.reset(key)
+
+        def body(state, k):
+            traces.append(1)
+            action = jax.random.uniform(k, (2, task.action_size), minval=-1, maxval=1)
+            state, step = env.step(state, action)
+            return state, step
+
+        return obs, jax.lax.scan(body, state, jax.random.split(key, 15))
+
+    obs, (state, steps) = rollout(jax.random.PRNGKey(0))
+    assert len(traces) == 1
+    assert obs.shape == (2, task.obs_size)
+    assert steps.next_obs.shape == (15, 2, task.obs_size)
+    finished = np.asarray(steps.terminated | steps.truncated)
+    if name == "cartpole-balance":  # never terminates: truncated exactly at t = 7 and 14
+        assert not steps.terminated.any()
+        np.testing.assert_array_equal(np.where(finished[:, 0])[0], [6, 13])
+    # Where an episode ended, the next obs to act on is a fresh reset, not s'.
+    t, i = np.argwhere(finished)[0]
+    assert not np.allclose(steps.next_obs[t, i], steps.obs[t, i])
+    # Where it did not, s' is the obs we act on next.
+    t, i = np.argwhere(~finished)[0]
+    np.testing.assert_array_equal(steps.next_obs[t, i], steps.obs[t, i])
