@@ -1,0 +1,2 @@
+# Directional Ensemble Aggregation: learned kappa-bar (targets) and kappa (actor).
+algo: dea

@@ -1,0 +1,2 @@
+# SAC: min over all critics for both target and actor.
+algo: sac

@@ -1,0 +1,153 @@
+"""The trainer: trace-once chunks, determinism, vmapped seeds, CLI runs and bad input."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dea_mjx.config import ConfigError, load_config
+from dea_mjx.logger import read_metrics
+from dea_mjx.run import main
+from dea_mjx.runner import seed_keys, train
+from dea_mjx.train import make_mjx_train
+from envs import MjxVecEnv, get_task
+
+TINY = ["env=cartpole-balance", "parallel_envs=2", "total_steps=160", "warmup_steps=64",
+        "batch_size=32", "hidden_sizes=[32,32]", "log_every=32", "eval_every=0",
+        "eval_episodes=2", "episode_length=40", "progress=false"]
+
+
+def tiny(tmp_path, *extra):
+    return load_config(TINY + [f"out_dir={tmp_path}"] + list(extra))
+
+
+def learner_rows(path):
+    return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in read_metrics(path)]
+
+
+def test_train_chunk_traces_once_for_every_chunk_length(tmp_path):
+    cfg = tiny(tmp_path)
+    task = get_task(cfg.env)
+    env, eval_env = MjxVecEnv(task, 2, episode_length=40), MjxVecEnv(task, 2, episode_length=40)
+    trainer = make_mjx_train(cfg, env, eval_env)
+    traces = []
+
+    def counted(state, n):
+        traces.append(1)
+        return jax.vmap(trainer.train_chunk, in_axes=(0, None))(state, n)
+
+    chunk = jax.jit(counted, donate_argnums=0)
+    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
+    for n in (3, 5, 1):
+        state, metrics = chunk(state, jnp.int32(n))
+    assert len(traces) == 1
+    assert int(state.env_steps[0]) == 2 * 9
+    assert int(state.learner.step[0]) == 9 * cfg.updates_per_step
+    assert int(state.replay.size[0]) == 18
+
+
+def test_same_seed_gives_identical_metrics_and_seed_i_equals_single_seed_run(tmp_path):
+    a = train(tiny(tmp_path / "a", "seed=4"))
+    b = train(tiny(tmp_path / "b", "seed=4"))
+    rows_a, rows_b = learner_rows(tmp_path / "a/metrics.jsonl"), learner_rows(tmp_path / "b/metrics.jsonl")
+    assert rows_a == rows_b and a["eval_return"] == b["eval_return"]
+
+    train(tiny(tmp_path / "multi", "seed=3", "seeds=3"))
+    multi = learner_rows(tmp_path / "multi/metrics.jsonl")
+    # Seed index 1 of a run with seed=3 is a 1-seed run with seed 4.
+    for single, many in zip(rows_a, multi):
+        for key, value in single.items():
+            if isinstance(value, float):
+                np.testing.assert_allclose(many[key][1], value, rtol=2e-3, atol=2e-3, err_msg=key)
+            elif key == "env_steps":
+                assert many[key] == value
+
+
+def test_metrics_file_is_complete(tmp_path):
+    train(tiny(tmp_path, "algo=redq", "ensemble_size=3"))
+    rows = read_metrics(tmp_path / "metrics.jsonl")
+    assert rows[-1]["env_steps"] == 160
+    assert [r["env_steps"] for r in rows] == [64, 96, 128, 160]
+    last = rows[-1]
+    for key in ("eval/return", "time/sps", "critic/loss", "kappa/bar", "kappa/actor", "alpha/value",
+                "actor/entropy", "ensemble/disagreement", "updates"):
+        assert key in last, key
+    assert last["updates"] == (160 - 64) // 2
+    assert (tmp_path / "config.yaml").exists() and (tmp_path / "params.msgpack").exists()
+    assert any((tmp_path / "tb").iterdir())
+
+
+def test_cli_cheetah_run_with_two_envs(tmp_path):
+    code = main(["env=cheetah-run", "parallel_envs=2", "total_steps=40", "warmup_steps=20",
+                 "batch_size=16", "hidden_sizes=[16]", "log_every=20", "eval_episodes=1",
+                 "episode_length=10", "progress=false", f"out_dir={tmp_path}"])
+    assert code == 0
+    rows = read_metrics(tmp_path / "metrics.jsonl")
+    assert rows[-1]["env_steps"] == 40 and rows[-1]["eval/return"] is not None
+
+
+def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
+    code = main(["env=Hopper-v5", "backend=host", "regime=sample_efficient", "seeds=2",
+                 "total_steps=30", "warmup_steps=20", "batch_size=16", "hidden_sizes=[16]",
+                 "log_every=10", "eval_episodes=1", "episode_length=15", "progress=false",
+                 f"out_dir={tmp_path}"])
+    assert code == 0
+    rows = read_metrics(tmp_path / "metrics.jsonl")
+    assert [r["env_steps"] for r in rows] == [10, 20, 30]
+    last = rows[-1]
+    assert len(last["eval/return"]) == 2 and len(last["critic/loss"]) == 2
+    assert last["updates"] == (30 - 20 + 1) * 20
+    cfg = json.loads((tmp_path / "summary.json").read_text())
+    assert cfg["backend"] == "host"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["ensemble_sise=4"], "unknown key 'ensemble_sise'; did you mean 'ensemble_size'?"),
+    (["env=hoper"], "unknown env 'hoper'; choose one of:"),
+    (["algo=td3"], "unknown algo 'td3'; choose one of: dea, redq, sac"),
+    (["env=ant", "backend=host"], "env 'ant' has no 'host' backend; it supports: mjx"),
+    (["backend=tpu"], "unknown backend 'tpu'"),
+    (["ensemble_size=1"], "ensemble_size must be >= 2, got 1"),
+    (["algo=sac", "ensemble_size=1"], "ensemble_size must be >= 2, got 1"),
+    (["parallel_envs=0"], "parallel_envs must be a positive integer, got 0"),
+    (["total_steps=-5"], "total_steps must be a positive integer, got -5"),
+    (["batch_size=512", "buffer_size=100"], "batch_size=512 is larger than buffer_size=100"),
+    (["regime=huge"], "unknown regime 'huge'; choose one of: interactive, sample_efficient, massive"),
+    (["kappa_bar_init=1.5"], "kappa_bar_init must lie in (-1, 1)"),
+    (["batch_size=abc"], "batch_size"),
+    (["oops"], "expected key=value"),
+])
+def test_bad_input_is_refused_with_one_line(args, message, capsys):
+    with pytest.raises(ConfigError, match=None) as err:
+        load_config(args)
+    assert message in str(err.value) and "\n" not in str(err.value)
+    assert main(args) == 2
+    captured = capsys.readouterr().err.strip()
+    assert captured.startswith("error: ") and message in captured and "\n" not in captured
+
+
+def test_bad_input_from_the_shell_exits_2_without_traceback():
+    proc = subprocess.run([sys.executable, "-m", "dea_mjx.run", "env=nope"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "unknown env 'nope'" in proc.stderr
+
+
+def test_presets_load():
+    for regime, n, utd in (("interactive", 2, 1), ("sample_efficient", 10, 20)):
+        cfg = load_config(["env=Hopper-v5", f"regime={regime}"])
+        assert (cfg.ensemble_size, cfg.updates_per_step, cfg.parallel_envs, cfg.backend) == (n, utd, 1, "host")
+    massive = load_config(["env=ant", "regime=massive", "parallel_envs=4096"])
+    assert massive.parallel_envs == 4096 and massive.backend == "mjx"
+    assert load_config(["algo=redq"]).redq_subset_size == 2
+    assert load_config([]).algo == "dea"
+
+
+def test_help_lists_keys_presets_and_tasks(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for word in ("ensemble_size", "kappa_bar_init", "sample_efficient", "Hopper-v5", "cheetah-run"):
+        assert word in out

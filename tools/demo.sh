@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The README's first command: set up (idempotent), then the embedded default DEA run on CPU.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash tools/setup.sh
+JAX_PLATFORMS=cpu .venv/bin/python -m dea_mjx.run out_dir=runs/demo "$@"
+.venv/bin/python tools/report.py runs/demo --out runs/demo/report

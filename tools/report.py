@@ -1,0 +1,175 @@
+"""Tables and plots from run outputs: ``python tools/report.py RUN_DIR... --out DIR``.
+
+For each task × algorithm (grouped from each run's config.yaml): final return, IQM across
+seeds with a percentile-bootstrap 95% interval, AULC (mean eval return over the run, the
+area under the learning curve normalised by its length), and average ranks per metric as in
+the paper's Table 3. Plots: learning curves (mean and min-max band per algorithm), κ̄ and κ
+trajectories per seed (the paper's Fig. 1), ensemble disagreement over training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+
+def read_run(run_dir: Path) -> dict:
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return {"dir": run_dir, "cfg": cfg, "rows": rows}
+
+
+def per_seed(value, seeds: int) -> np.ndarray:
+    """A metric as [seeds] (scalars are one seed; nulls become NaN)."""
+    arr = np.asarray([np.nan if v is None else v for v in (value if isinstance(value, list) else [value])], float)
+    return arr if arr.size == seeds else np.full(seeds, np.nan)
+
+
+def series(run: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """(env_steps[T], values[T, seeds]) for rows that have ``key``."""
+    seeds = run["cfg"]["seeds"]
+    rows = [r for r in run["rows"] if key in r and r[key] is not None]
+    steps = np.asarray([r["env_steps"] for r in rows], float)
+    values = np.stack([per_seed(r[key], seeds) for r in rows]) if rows else np.zeros((0, seeds))
+    return steps, values
+
+
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50% (Agarwal et al., 2021)."""
+    x = np.sort(x[np.isfinite(x)])
+    if x.size == 0:
+        return float("nan")
+    lo, hi = int(np.floor(0.25 * x.size)), int(np.ceil(0.75 * x.size))
+    return float(x[lo:max(hi, lo + 1)].mean())
+
+
+def bootstrap_ci(x: np.ndarray, stat=iqm, reps: int = 2000, seed: int = 0) -> tuple[float, float]:
+    x = x[np.isfinite(x)]
+    if x.size < 2:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    stats = [stat(rng.choice(x, x.size, replace=True)) for _ in range(reps)]
+    return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+
+
+def summarise(runs: list[dict]) -> list[dict]:
+    groups = defaultdict(list)
+    for run in runs:
+        groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+    table = []
+    for (env, algo), members in sorted(groups.items()):
+        finals, aulcs = [], []
+        for run in members:
+            steps, values = series(run, "eval/return")
+            if len(steps) == 0:
+                continue
+            finals.extend(values[-1])
+            aulcs.extend(np.nanmean(values, axis=0))
+        finals, aulcs = np.asarray(finals), np.asarray(aulcs)
+        lo, hi = bootstrap_ci(finals)
+        table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),
+                      "final": float(np.nanmean(finals)) if finals.size else float("nan"),
+                      "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
+                      "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan")})
+    return table
+
+
+def average_ranks(table: list[dict]) -> dict:
+    """Rank 1 = best per env and metric, averaged over envs (paper Table 3)."""
+    ranks = defaultdict(lambda: defaultdict(list))
+    for env in {r["env"] for r in table}:
+        rows = [r for r in table if r["env"] == env]
+        for metric in ("final", "iqm", "aulc"):
+            order = sorted(rows, key=lambda r: -np.nan_to_num(r[metric], nan=-np.inf))
+            for rank, row in enumerate(order, 1):
+                ranks[row["algo"]][metric].append(rank)
+    return {algo: {m: float(np.mean(v)) for m, v in d.items()} for algo, d in ranks.items()}
+
+
+def markdown(table: list[dict], ranks: dict) -> str:
+    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC |", "|---|---|---|---|---|---|"]
+    for r in table:
+        lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {r['final']:.1f} | "
+                     f"{r['iqm']:.1f} [{r['iqm_lo']:.1f}, {r['iqm_hi']:.1f}] | {r['aulc']:.1f} |")
+    if len({r["algo"] for r in table}) > 1:
+        lines += ["", "| algo | avg rank final | avg rank IQM | avg rank AULC |", "|---|---|---|---|"]
+        for algo, d in sorted(ranks.items()):
+            lines.append(f"| {algo} | {d['final']:.2f} | {d['iqm']:.2f} | {d['aulc']:.2f} |")
+    return "\n".join(lines)
+
+
+def plot(runs: list[dict], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    envs = sorted({r["cfg"]["env"] for r in runs})
+    for env in envs:
+        env_runs = [r for r in runs if r["cfg"]["env"] == env]
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+        for algo in sorted({r["cfg"]["algo"] for r in env_runs}):
+            for run in (r for r in env_runs if r["cfg"]["algo"] == algo):
+                steps, values = series(run, "eval/return")
+                if len(steps):
+                    mean = np.nanmean(values, axis=1)
+                    axes[0].plot(steps, mean, label=algo)
+                    axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), alpha=0.2)
+                steps, values = series(run, "ensemble/disagreement")
+                if len(steps):
+                    axes[2].plot(steps, np.nanmean(values, axis=1), label=algo)
+                if algo == "dea":
+                    for key, style in (("kappa/bar", "-"), ("kappa/actor", "--")):
+                        steps, values = series(run, key)
+                        for s in range(values.shape[1]):
+                            axes[1].plot(steps, values[:, s], style, alpha=0.7,
+                                         label=f"{'κ̄' if key == 'kappa/bar' else 'κ'} seed {s}")
+        axes[0].set(title=f"{env}: eval return", xlabel="env steps")
+        axes[1].set(title="DEA κ̄ (solid) and κ (dashed)", xlabel="env steps", ylim=(-1, 1))
+        axes[2].set(title="ensemble disagreement δ", xlabel="env steps")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        if axes[1].lines and len(axes[1].lines) <= 10:
+            axes[1].legend(fontsize=7)
+        fig.tight_layout()
+        path = out / f"{env}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run directories (or parents of them)")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    run_dirs = sorted({p.parent for d in args.runs for p in d.rglob("metrics.jsonl")})
+    if not run_dirs:
+        parser.error(f"no metrics.jsonl under {', '.join(map(str, args.runs))}")
+    runs = [read_run(d) for d in run_dirs]
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = summarise(runs)
+    ranks = average_ranks(table)
+    text = markdown(table, ranks)
+    (args.out / "summary.md").write_text(text + "\n")
+    with open(args.out / "summary.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table[0]) if table else ["env"])
+        writer.writeheader()
+        writer.writerows(table)
+    plots = plot(runs, args.out)
+    print(text)
+    print(f"wrote {args.out / 'summary.md'}, {args.out / 'summary.csv'} and {len(plots)} plot(s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
