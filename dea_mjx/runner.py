@@ -82,7 +82,9 @@ def train(cfg: Config) -> Summary:
         summary = runner(cfg, out, logger)
     finally:
         logger.close()
-    summary |= {"out_dir": str(out), "backend": backend}
+    stats = jax.devices()[0].memory_stats() or {}
+    summary |= {"out_dir": str(out), "backend": backend, "device": jax.devices()[0].device_kind,
+                "peak_device_bytes": stats.get("peak_bytes_in_use")}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 

@@ -25,3 +25,8 @@ def random_batch(key, batch_size=32, obs_size=5, action_size=2, terminal_rate=0.
 @pytest.fixture
 def batch():
     return random_batch(jax.random.PRNGKey(7))
+
+
+# Identical programs (same config in two tests) compile once per session.
+jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)

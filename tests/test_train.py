@@ -118,7 +118,7 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
     (["batch_size=512", "buffer_size=100"], "batch_size=512 is larger than buffer_size=100"),
     (["regime=huge"], "unknown regime 'huge'; choose one of: interactive, sample_efficient, massive"),
     (["kappa_bar_init=1.5"], "kappa_bar_init must lie in (-1, 1)"),
-    (["batch_size=abc"], "batch_size"),
+    (["batch_size=abc"], "bad value for batch_size"),
     (["oops"], "expected key=value"),
 ])
 def test_bad_input_is_refused_with_one_line(args, message, capsys):

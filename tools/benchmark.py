@@ -1,0 +1,199 @@
+"""Throughput benchmark: ours (``dea``) vs the raw env ceiling (``env_only``), side by side.
+
+    python tools/benchmark.py --quick --out bench.json          # CPU, a couple of minutes
+    python tools/benchmark.py --out bench.json                  # the GPU table
+
+Per configuration it reports compile time apart from steady state (median over timed
+chunks): env-steps/s, gradient updates/s, wall time per chunk, peak device memory (where the
+backend reports it) and replay bytes. ``--markdown`` prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from functools import partial
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def device_info() -> dict:
+    dev = jax.devices()[0]
+    return {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)),
+            "jax": jax.__version__, "host": platform.machine(), "devices": jax.device_count()}
+
+
+def peak_bytes() -> int | None:
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
+
+
+def timed(fn, repeats: int):
+    """(first call seconds incl. compile, [steady-state seconds per call])."""
+    start = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return first, times
+
+
+def bench_env_only(env_name: str, envs: int, steps: int, repeats: int) -> dict:
+    """The ceiling: MJX stepping with uniform random actions in one jitted scan, no learning."""
+    from envs import make_mjx
+
+    env = make_mjx(env_name, envs)
+    state, _ = jax.jit(env.reset)(jax.random.PRNGKey(0))
+
+    @partial(jax.jit, donate_argnums=0)
+    def roll(state, key):
+        def body(state, k):
+            action = jax.random.uniform(k, (envs, env.action_size), minval=-1, maxval=1)
+            return env.step(state, action)[0], None
+        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
+
+    box = {"state": state, "i": 0}
+
+    def call():
+        box["i"] += 1
+        box["state"] = roll(box["state"], jax.random.PRNGKey(box["i"]))
+        return box["state"].t
+
+    first, times = timed(call, repeats)
+    med = statistics.median(times)
+    return {"kind": "env_only", "env": env_name, "parallel_envs": envs, "compile_s": first - med,
+            "chunk_s": med, "env_steps_per_s": envs * steps / med}
+
+
+def bench_massive(env_name: str, envs: int, ensemble: int, updates: int, batch: int,
+                  iterations: int, repeats: int, buffer_size: int) -> dict:
+    """Ours: the jitted mjx train chunk (collect + insert + U updates per iteration)."""
+    from dea_mjx import buffer
+    from dea_mjx.config import load_config
+    from dea_mjx.runner import seed_keys
+    from dea_mjx.train import make_mjx_train
+    from envs import make_mjx
+
+    cfg = load_config([f"env={env_name}", f"parallel_envs={envs}", f"ensemble_size={ensemble}",
+                       f"updates_per_step={updates}", f"batch_size={batch}",
+                       f"buffer_size={buffer_size}", "progress=false"])
+    env = make_mjx(env_name, envs)
+    trainer = make_mjx_train(cfg, env, env)
+    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
+
+    @partial(jax.jit, donate_argnums=0)
+    def chunk(state, n):
+        return jax.vmap(trainer.train_chunk, in_axes=(0, None))(state, n)
+
+    box = {"state": state}
+
+    def call():
+        box["state"], metrics = chunk(box["state"], jnp.int32(iterations))
+        return metrics["critic/loss"]
+
+    first, times = timed(call, repeats)
+    med = statistics.median(times)
+    return {"kind": "dea", "mode": "massive", "env": env_name, "parallel_envs": envs,
+            "ensemble_size": ensemble, "updates_per_step": updates, "batch_size": batch,
+            "compile_s": first - med, "chunk_s": med, "env_steps_per_s": envs * iterations / med,
+            "updates_per_s": updates * iterations / med,
+            "replay_bytes": buffer.nbytes(jax.tree.map(lambda x: x[0], box["state"].replay)),
+            "peak_device_bytes": peak_bytes()}
+
+
+def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int, seeds: int,
+                   steps: int, repeats: int, batch: int = 256) -> dict:
+    """Ours, faithful mode: the host path's per-env-step jitted call on a filled buffer."""
+    from dea_mjx.config import load_config
+    from dea_mjx.runner import seed_keys
+    from dea_mjx.train import make_host_train
+    from envs.mjx import EnvStep
+
+    cfg = load_config(["env=Hopper-v5", f"ensemble_size={ensemble}", f"updates_per_step={updates}",
+                       f"seeds={seeds}", f"batch_size={batch}", "buffer_size=100000"])
+    trainer = make_host_train(cfg, obs_size, action_size, 1)
+    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
+    step_fn = jax.jit(jax.vmap(trainer.train_step), donate_argnums=0)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(seeds, 1, obs_size)).astype(np.float32)
+    action = np.zeros((seeds, 1, action_size), np.float32)
+    env_step = EnvStep(obs, obs, np.ones((seeds, 1), np.float32), np.zeros((seeds, 1), bool),
+                       np.zeros((seeds, 1), bool))
+    box = {"state": state}
+
+    def call():
+        for _ in range(steps):
+            box["state"], act, _ = step_fn(box["state"], obs, action, env_step, obs)
+            np.asarray(act)  # the host needs the action every step, as in training
+        return act
+
+    first, times = timed(call, repeats)
+    med = statistics.median(times)
+    return {"kind": "dea", "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
+            "seeds": seeds, "batch_size": batch, "compile_s": first - med, "chunk_s": med,
+            "updates_per_s_per_seed": updates * steps / med,
+            "updates_per_s_total": seeds * updates * steps / med}
+
+
+def markdown(results: list[dict]) -> str:
+    lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s | updates/s | compile s | peak MiB |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        peak = r.get("peak_device_bytes")
+        ups = r.get("updates_per_s", r.get("updates_per_s_per_seed"))
+        lines.append("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1f} | {} |".format(
+            r["kind"], r.get("mode", "-"), r.get("env", "-"), r.get("parallel_envs", 1),
+            r.get("ensemble_size", "-"), r.get("updates_per_step", "-"), r.get("seeds", 1),
+            f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "-",
+            f"{ups:,.0f}" if ups else "-", r["compile_s"], f"{peak / 2**20:,.0f}" if peak else "-"))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="CPU-sized: 2-8 envs, short chunks")
+    parser.add_argument("--envs", default="ant,cheetah-run,humanoid-run")
+    parser.add_argument("--parallel", default="256,1024,4096")
+    parser.add_argument("--out", type=Path)
+    parser.add_argument("--markdown", action="store_true")
+    args = parser.parse_args(argv)
+
+    results = []
+    if args.quick:
+        envs, parallel, iters, repeats, steps = ["cartpole-balance"], [2, 8], 20, 3, 10
+        faithful = [(2, 1, 1), (10, 20, 1), (10, 20, 2)]
+    else:
+        envs, parallel, iters, repeats, steps = args.envs.split(","), [int(p) for p in args.parallel.split(",")], 100, 5, 50
+        faithful = [(2, 1, 1), (2, 1, 10), (10, 20, 1), (10, 20, 10)]
+    for name in envs:
+        for n in parallel:
+            results.append(bench_env_only(name, n, iters, repeats))
+            print(json.dumps(results[-1]), flush=True)
+            results.append(bench_massive(name, n, 10, 1, 256, iters, repeats, 100_000 if args.quick else 1_000_000))
+            results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
+            print(json.dumps(results[-1]), flush=True)
+    for ensemble, updates, seeds in faithful:
+        results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
+        print(json.dumps(results[-1]), flush=True)
+    report = {"device": device_info(), "date": time.strftime("%Y-%m-%d"), "argv": sys.argv[1:],
+              "results": results}
+    if args.out:
+        args.out.write_text(json.dumps(report, indent=2))
+    print(markdown(results))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
