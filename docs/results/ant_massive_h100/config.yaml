@@ -35,7 +35,7 @@ action_repeat: 1
 eval_every: 1000000
 eval_episodes: 16
 log_every: 200000
-out_dir: /root/out/ant_massive
+out_dir: runs/ant_massive
 progress: false
 checkpoint_every: 0
 keep: 2
