@@ -166,6 +166,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="CPU-sized: 2-8 envs, short chunks")
     parser.add_argument("--envs", default="ant,cheetah-run,humanoid-run")
     parser.add_argument("--parallel", default="256,1024,4096")
+    parser.add_argument("--modes", default="massive,faithful", help="which parts to run")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
@@ -177,14 +178,15 @@ def main(argv=None) -> int:
     else:
         envs, parallel, iters, repeats, steps = args.envs.split(","), [int(p) for p in args.parallel.split(",")], 100, 5, 50
         faithful = [(2, 1, 1), (2, 1, 10), (10, 20, 1), (10, 20, 10)]
-    for name in envs:
+    modes = args.modes.split(",")
+    for name in envs if "massive" in modes else []:
         for n in parallel:
             results.append(bench_env_only(name, n, iters, repeats))
             print(json.dumps(results[-1]), flush=True)
             results.append(bench_massive(name, n, 10, 1, 256, iters, repeats, 100_000 if args.quick else 1_000_000))
             results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
             print(json.dumps(results[-1]), flush=True)
-    for ensemble, updates, seeds in faithful:
+    for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)
     report = {"device": device_info(), "date": time.strftime("%Y-%m-%d"), "argv": sys.argv[1:],
