@@ -104,10 +104,6 @@ ALGOS = RULES
 REGIMES = ("interactive", "sample_efficient", "massive")
 
 
-def presets(kind: str) -> list[str]:
-    return sorted(p.stem for p in (CONFIG_DIR / kind).glob("*.yaml"))
-
-
 def _one_line(err: Exception) -> str:
     return str(err).strip().splitlines()[0]
 

@@ -46,9 +46,9 @@ def write_config(cfg: Config, out: Path, backend: str) -> None:
     (out / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(resolved)))
 
 
-def learner_record(metrics: dict) -> dict:
-    return {k: v for k, v in metrics.items() if not k.startswith("train/")} | {
-        k: v for k, v in metrics.items() if k.startswith("train/")}
+def task_lengths(cfg: Config) -> dict:
+    """Episode length and action repeat overrides for the env constructors (None = the task's)."""
+    return dict(episode_length=cfg.episode_length or None, action_repeat=cfg.action_repeat or None)
 
 
 def save_params(out: Path, learner_state) -> None:
@@ -98,7 +98,7 @@ def _train_mjx(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
     from envs import MjxVecEnv, get_task
 
     task = get_task(cfg.env)
-    lengths = dict(episode_length=cfg.episode_length or None, action_repeat=cfg.action_repeat or None)
+    lengths = task_lengths(cfg)
     env = MjxVecEnv(task, cfg.parallel_envs, **lengths)
     eval_env = MjxVecEnv(task, cfg.eval_episodes, **lengths)
     trainer = make_mjx_train(cfg, env, eval_env)
@@ -129,7 +129,7 @@ def _train_mjx(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
         env_steps = iteration * cfg.parallel_envs
         record = {"env_steps": env_steps, "time/sps": iterations * cfg.parallel_envs / elapsed,
                   "time/elapsed": time.time() - t0, "time/learning": learning}
-        record |= learner_record(metrics)
+        record |= metrics
         final = index == len(plan) - 1
         if learning and (final or _eval_due(cfg, before, env_steps)):
             last_eval = np.asarray(evaluate(state, eval_key(cfg, eval_count)))
@@ -154,7 +154,7 @@ def _train_host(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
 
     task = get_task(cfg.env)
     S, E = cfg.seeds, cfg.parallel_envs
-    lengths = dict(episode_length=cfg.episode_length or None, action_repeat=cfg.action_repeat or None)
+    lengths = task_lengths(cfg)
     # Env j of seed i: a seed of its own, disjoint from every eval env's.
     env = HostVecEnv(task, [(cfg.seed + i) * 1000 + j for i in range(S) for j in range(E)], **lengths)
     eval_env = HostVecEnv(task, [10**6 + (cfg.seed + i) * 1000 + j

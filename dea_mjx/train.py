@@ -6,8 +6,9 @@ mjx path (``make_mjx_train``): one *iteration* is
     obs ─π─▶ action ─env.step─▶ Batch row (obs, action, reward, next_obs before reset, terminated)
     buffer.add ▶ buffer.sample [U·B] → [U, B] ▶ lax.scan(update) over U ▶ metrics (means)
 
-and ``train_chunk`` scans K iterations, so a whole chunk is one XLA program; nothing leaves
-the device inside it. The host loop (``dea_mjx/run.py``) only logs, evaluates, checkpoints.
+and ``train_chunk`` loops over K iterations (a ``fori_loop`` with a traced K, so every chunk
+length shares one compiled program); nothing leaves the device inside it. The host loop
+(``dea_mjx/runner.py``) only logs and evaluates.
 
 host path (``make_host_train``): CPU MuJoCo envs step on the host; one jitted call per env
 step inserts the transition, runs the U updates and picks the next action.

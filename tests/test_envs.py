@@ -1,7 +1,6 @@
 """The task suite: sizes, bit-for-bit host adapters, termination vs truncation, mjx in a scan."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
