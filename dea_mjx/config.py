@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -60,6 +61,7 @@ class Config:
     policy_delay: int = 1
     redq_subset_size: int = 2
     normalize_obs: bool = False
+    reward_scale: float = 1.0  # rewards are multiplied by this before they enter the replay
     # Task overrides (0 = the task's own).
     episode_length: int = 0
     action_repeat: int = 0
@@ -198,6 +200,8 @@ def validate(cfg: Config) -> None:
         _require(-1.0 < value < 1.0, f"{key} must lie in (-1, 1) (κ = tanh ρ), got {value}")
     _require(0.0 <= cfg.gamma < 1.0, f"gamma must lie in [0, 1), got {cfg.gamma}")
     _require(0.0 < cfg.tau <= 1.0, f"tau must lie in (0, 1], got {cfg.tau}")
+    _require(math.isfinite(cfg.reward_scale) and cfg.reward_scale > 0,
+             f"reward_scale must be a finite number > 0, got {cfg.reward_scale}")
     _require(cfg.alpha_init > 0, f"alpha_init must be > 0, got {cfg.alpha_init}")
     for key in ("actor_lr", "critic_lr", "alpha_lr", "kappa_lr"):
         value = getattr(cfg, key)

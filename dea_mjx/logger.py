@@ -81,3 +81,15 @@ class MetricsLogger:
 def read_metrics(path) -> list[dict]:
     with open(path) as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def truncate_metrics(path, env_steps: int) -> None:
+    """Drops log points after ``env_steps`` (written after the checkpoint a resume starts from)."""
+    path = Path(path)
+    if not path.exists():
+        return
+    keep = [line for line in path.read_text().splitlines()
+            if line.strip() and json.loads(line)["env_steps"] <= env_steps]
+    tmp = path.with_suffix(".jsonl.tmp")
+    tmp.write_text("".join(line + "\n" for line in keep))
+    tmp.replace(path)

@@ -21,9 +21,20 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    from dea_mjx.reliability import DivergenceError, StopRequested
     from dea_mjx.runner import train
 
-    summary = train(cfg)
+    try:
+        summary = train(cfg)
+    except ConfigError as err:  # found once the task is known: preflight, resume checks
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except DivergenceError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 3
+    except StopRequested as err:
+        print(str(err), file=sys.stderr)
+        return 130
     ret = summary.get("eval_return")
     print(f"done: {summary['env_steps']:,} env steps per seed in {summary['wall_s']:.0f} s; "
           f"final eval return {ret}; outputs in {summary['out_dir']}")

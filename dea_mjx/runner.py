@@ -16,8 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 from omegaconf import OmegaConf
 
-from dea_mjx.config import Config
-from dea_mjx.logger import MetricsLogger
+from dea_mjx import reliability
+from dea_mjx.checkpoint import Checkpointer, shape_changes
+from dea_mjx.config import Config, ConfigError
+from dea_mjx.logger import MetricsLogger, truncate_metrics
 
 Summary = dict
 
@@ -34,13 +36,19 @@ def eval_key(cfg: Config, index: int) -> jax.Array:
 
 
 def make_out_dir(cfg: Config) -> Path:
+    if cfg.resume and not cfg.out_dir:
+        raise ConfigError("resume=true needs the out_dir of the run to continue")
     out = Path(cfg.out_dir or f"runs/{cfg.env}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
     return out
 
 
+def resolved_config(cfg: Config, backend: str) -> dict:
+    return {**cfg.to_dict(), "backend": backend, "hidden_sizes": list(cfg.hidden_sizes)}
+
+
 def write_config(cfg: Config, out: Path, backend: str) -> None:
-    resolved = {**cfg.to_dict(), "backend": backend, "hidden_sizes": list(cfg.hidden_sizes)}
+    resolved = resolved_config(cfg, backend)
     resolved["derived"] = {"replay_ratio": cfg.replay_ratio, "vector_steps": cfg.vector_steps,
                            "devices": jax.device_count(), "platform": jax.default_backend()}
     (out / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(resolved)))
@@ -70,30 +78,71 @@ def chunk_plan(total: int, start: int, size: int) -> list[int]:
     return plan
 
 
+def check_resume(cfg: Config, out: Path, backend: str) -> None:
+    """Refuses a resume with nothing to resume from, or one that changes array shapes."""
+    ckpt_dir = out / "checkpoints"
+    steps = [p for p in ckpt_dir.iterdir() if p.name.isdigit()] if ckpt_dir.exists() else []
+    if not steps or not (out / "config.yaml").exists():
+        raise ConfigError(f"resume=true but {out} has no checkpoint to resume from")
+    saved = OmegaConf.to_container(OmegaConf.load(out / "config.yaml"))
+    changed = shape_changes(saved, resolved_config(cfg, backend))
+    if changed:
+        diffs = ", ".join(f"{k}: {saved.get(k)} -> {getattr(cfg, k, None) if k != 'backend' else backend}"
+                          for k in changed)
+        raise ConfigError(f"resume=true cannot change {diffs}; start a new out_dir instead")
+
+
 def train(cfg: Config) -> Summary:
+    """Runs (or, with resume=true, continues) one job; returns its summary."""
     from envs import get_task, resolve_backend
 
-    backend = resolve_backend(get_task(cfg.env), cfg.backend)
+    task = get_task(cfg.env)
+    backend = resolve_backend(task, cfg.backend)
+    estimate = reliability.preflight(cfg, task.obs_size, task.action_size)
     out = make_out_dir(cfg)
-    write_config(cfg, out, backend)
-    logger = MetricsLogger(out, cfg.total_steps, cfg.seeds, cfg.progress)
+    if cfg.resume:
+        check_resume(cfg, out, backend)
+    else:
+        write_config(cfg, out, backend)
+    ckpt = Checkpointer(out / "checkpoints", cfg.keep)
+    if cfg.resume:  # log points after the checkpoint we continue from are redone
+        truncate_metrics(out / "metrics.jsonl", ckpt.meta(ckpt.latest())["env_steps"])
+    logger = MetricsLogger(out, cfg.total_steps, cfg.seeds, cfg.progress, append=cfg.resume)
     try:
-        runner = _train_mjx if backend == "mjx" else _train_host
-        summary = runner(cfg, out, logger)
+        with reliability.SignalStop() as stop:
+            runner = _train_mjx if backend == "mjx" else _train_host
+            summary = runner(cfg, out, logger, ckpt, stop)
     finally:
         logger.close()
+        ckpt.close()
     stats = jax.devices()[0].memory_stats() or {}
     summary |= {"out_dir": str(out), "backend": backend, "device": jax.devices()[0].device_kind,
-                "peak_device_bytes": stats.get("peak_bytes_in_use")}
+                "peak_device_bytes": stats.get("peak_bytes_in_use"),
+                "estimated_bytes": estimate["total"]}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
 
-def _eval_due(cfg: Config, before: int, after: int) -> bool:
-    return cfg.eval_every > 0 and after // cfg.eval_every > before // cfg.eval_every
+def _restore(cfg: Config, ckpt: Checkpointer, state):
+    """(state, meta, host blob) from the newest checkpoint, or the fresh state when not resuming."""
+    if not cfg.resume:
+        return state, None, None
+    return ckpt.restore(ckpt.latest(), state)
 
 
-def _train_mjx(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
+def _after_log_point(cfg, ckpt, stop, state, metrics, meta, final: bool, before: int, host=None):
+    """Divergence guard, then a checkpoint when due, at the end, or when a stop was requested."""
+    env_steps = meta["env_steps"]
+    reliability.check_finite(metrics, state.learner, env_steps, ckpt.latest())
+    if final or stop.requested or reliability.due(cfg.checkpoint_every, before, env_steps):
+        ckpt.save(meta["step"], state, meta, host)
+    if stop.requested and not final:
+        raise reliability.StopRequested(
+            f"stopped by {stop.requested} at env_steps={env_steps}; checkpoint step {meta['step']} "
+            f"written: continue with resume=true out_dir=<this run>")
+
+
+def _train_mjx(cfg, out, logger, ckpt, stop) -> Summary:
     from dea_mjx.train import make_mjx_train
     from envs import MjxVecEnv, get_task
 
@@ -105,6 +154,7 @@ def _train_mjx(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
 
     t0 = time.time()
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
+    state, meta, _ = _restore(cfg, ckpt, state)
     evaluate = jax.jit(jax.vmap(trainer.evaluate))
 
     @partial(jax.jit, static_argnums=2, donate_argnums=0)
@@ -117,8 +167,13 @@ def _train_mjx(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
     plan = [(n, False) for n in chunk_plan(warmup, 0, warmup or 1)] + [
         (n, True) for n in chunk_plan(cfg.vector_steps, warmup, per_chunk)]
 
-    compile_s, eval_count, iteration, last_eval = None, 0, 0, None
-    for index, (iterations, learning) in enumerate(plan):
+    first = meta["step"] if meta else 0
+    iteration = meta["iteration"] if meta else 0
+    eval_count = meta["eval_count"] if meta else 0
+    last_eval = np.asarray(meta["last_eval"]) if meta and meta["last_eval"] is not None else None
+    compile_s = None
+    for index in range(first, len(plan)):
+        iterations, learning = plan[index]
         start = time.time()
         state, metrics = run_chunk(state, jnp.int32(iterations), learning)
         metrics = jax.device_get(metrics)
@@ -137,6 +192,9 @@ def _train_mjx(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
             record["eval/return"] = last_eval
         record["updates"] = max(0, iteration - warmup) * cfg.updates_per_step
         logger.log(record)
+        meta = {"step": index + 1, "iteration": iteration, "eval_count": eval_count,
+                "env_steps": env_steps, "last_eval": _listify(last_eval)}
+        _after_log_point(cfg, ckpt, stop, state, metrics, meta, final, before)
     save_params(out, state.learner)
     return {"env_steps": iteration * cfg.parallel_envs, "eval_return": _listify(last_eval),
             "wall_s": time.time() - t0, "first_learning_chunk_s": compile_s}
@@ -146,7 +204,7 @@ def _listify(x):
     return None if x is None else np.asarray(x).tolist()
 
 
-def _train_host(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
+def _train_host(cfg, out, logger, ckpt, stop) -> Summary:
     from dea_mjx.evaluate import host_evaluate
     from dea_mjx.train import make_host_train
     from envs import get_task
@@ -173,13 +231,21 @@ def _train_host(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
 
     warmup = min(cfg.warmup_vector_steps, cfg.vector_steps)
     obs = shaped(env.reset())
-    state, action = first_action(state, obs, warmup == 0)
-    action = np.asarray(action)
-    returns = np.zeros(S * E)
+    state, meta, host = _restore(cfg, ckpt, state)
+    if meta is None:
+        state, action = first_action(state, obs, warmup == 0)
+        action = np.asarray(action)
+        returns = np.zeros(S * E)
+        start_t, eval_count, last_eval = 0, 0, None
+    else:
+        env.set_state(host["env"])
+        obs, action, returns = host["obs"], host["action"], host["returns"]
+        start_t, eval_count = meta["step"], meta["eval_count"]
+        last_eval = np.asarray(meta["last_eval"]) if meta["last_eval"] is not None else None
     finished_sum, finished_n = np.zeros(S), np.zeros(S)
     per_log = max(1, cfg.log_every // E)
-    metrics, last_eval, eval_count, mark, compile_s = {}, None, 0, time.time(), None
-    for t in range(cfg.vector_steps):
+    metrics, mark, compile_s = {}, time.time(), None
+    for t in range(start_t, cfg.vector_steps):
         step = env.step(action.reshape(S * E, -1))
         returns += step.reward
         done = step.terminated | step.truncated
@@ -201,18 +267,28 @@ def _train_host(cfg: Config, out: Path, logger: MetricsLogger) -> Summary:
             now = time.time()
             record = {"env_steps": steps_done, "time/sps": per_log * E / max(now - mark, 1e-9),
                       "time/elapsed": now - t0, "time/learning": learning}
-            record |= jax.device_get(metrics)
+            metrics = jax.device_get(metrics)
+            record |= metrics
             record["train/episodes"] = finished_n.copy()
             record["train/return"] = np.where(finished_n > 0, finished_sum / np.maximum(finished_n, 1), np.nan)
             finished_sum[:], finished_n[:] = 0.0, 0.0
             final = t + 1 == cfg.vector_steps
-            if learning and (final or _eval_due(cfg, steps_done - per_log * E, steps_done)):
+            before = steps_done - per_log * E
+            if learning and (final or _eval_due(cfg, before, steps_done)):
                 last_eval = host_evaluate(eval_env, greedy, state, S)
                 eval_count += 1
                 record["eval/return"] = last_eval
             record["updates"] = max(0, t + 2 - warmup) * cfg.updates_per_step if learning else 0
             logger.log(record)
+            meta = {"step": t + 1, "eval_count": eval_count, "env_steps": steps_done,
+                    "last_eval": _listify(last_eval)}
+            host = {"env": env.get_state(), "obs": obs, "action": action, "returns": returns.copy()}
+            _after_log_point(cfg, ckpt, stop, state, metrics, meta, final, before, host)
             mark = time.time()
     save_params(out, state.learner)
     return {"env_steps": cfg.vector_steps * E, "eval_return": _listify(last_eval),
             "wall_s": time.time() - t0, "first_learning_step_s": compile_s}
+
+
+def _eval_due(cfg: Config, before: int, after: int) -> bool:
+    return reliability.due(cfg.eval_every, before, after)

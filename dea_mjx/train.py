@@ -8,7 +8,7 @@ mjx path (``make_mjx_train``): one *iteration* is
 
 and ``train_chunk`` loops over K iterations (a ``fori_loop`` with a traced K, so every chunk
 length shares one compiled program); nothing leaves the device inside it. The host loop
-(``dea_mjx/runner.py``) only logs and evaluates.
+(``dea_mjx/runner.py``) only logs, evaluates and checkpoints.
 
 host path (``make_host_train``): CPU MuJoCo envs step on the host; one jitted call per env
 step inserts the transition, runs the U updates and picks the next action.
@@ -117,9 +117,9 @@ def make_core(cfg: Config, obs_size: int, action_size: int) -> Core:
     return Core(learner, init_state, normalize, learn, policy, greedy)
 
 
-def _record(state: TrainState, obs, action, step) -> TrainState:
+def _record(state: TrainState, obs, action, step, reward_scale: float) -> TrainState:
     """Inserts one vector step's transitions and updates the observation statistics."""
-    row = Batch(obs=obs, action=action, reward=step.reward, next_obs=step.next_obs,
+    row = Batch(obs=obs, action=action, reward=step.reward * reward_scale, next_obs=step.next_obs,
                 terminated=step.terminated.astype(jnp.float32))
     stats = state.obs_stats
     if not isinstance(stats, jax.Array):  # running statistics are on
@@ -159,7 +159,7 @@ def make_mjx_train(cfg: Config, env, eval_env) -> MjxTrain:
             action = core.policy(state, state.obs, key)
         returns_before = state.env.episode_return
         env_state, step = env.step(state.env, action)
-        state = _record(state, state.obs, action, step)
+        state = _record(state, state.obs, action, step, cfg.reward_scale)
         return state.replace(env=env_state, obs=step.obs), _episode_metrics(returns_before, step)
 
     def iteration(state, key, learning: bool):
@@ -232,7 +232,7 @@ def make_host_train(cfg: Config, obs_size: int, action_size: int, num_envs: int)
 
     def step_fn(learning: bool):
         def fn(state: TrainState, obs, action, step, next_obs):
-            state = _record(state, obs, action, step)
+            state = _record(state, obs, action, step, cfg.reward_scale)
             key, k_act, k_learn = jax.random.split(state.key, 3)
             state = state.replace(key=key)
             metrics = {}

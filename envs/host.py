@@ -9,6 +9,7 @@ Actions arrive in [−1, 1] and are rescaled to each env's bounds.
 from __future__ import annotations
 
 import os
+import pickle
 
 import numpy as np
 
@@ -46,6 +47,22 @@ class GymnasiumEnv:
         obs, reward, terminated, truncated, _ = self.env.step(rescale(action, self.low, self.high))
         return obs, float(reward), bool(terminated), bool(truncated and not terminated)
 
+    def get_state(self):
+        """The whole MjData, the env's RNG and its time-limit counter (for checkpoints).
+
+        Whole MjData rather than mj_getState: Gymnasium's rewards read positions that the
+        last mj_step left one step stale, and only a full copy reproduces them exactly.
+        """
+        base = self.env.unwrapped
+        return {"data": pickle.dumps(base.data), "rng": base.np_random.bit_generator.state,
+                "elapsed": self.env._elapsed_steps}
+
+    def set_state(self, state) -> None:
+        base = self.env.unwrapped
+        base.data = pickle.loads(state["data"])
+        base.np_random.bit_generator.state = state["rng"]
+        self.env._elapsed_steps = state["elapsed"]
+
 
 def flatten_observation(observation) -> np.ndarray:
     """dm_control's ordered observation dict as one flat vector (spec order)."""
@@ -76,6 +93,14 @@ class DmControlEnv:
         truncated = not terminated and self.t >= self.episode_length
         return flatten_observation(ts.observation), float(ts.reward or 0.0), terminated, truncated
 
+    def get_state(self):
+        # dm_control envs pickle whole (physics and task RNG), exactly.
+        return {"env": pickle.dumps(self.env), "t": self.t}
+
+    def set_state(self, state) -> None:
+        self.env = pickle.loads(state["env"])
+        self.t = state["t"]
+
 
 class HostVecEnv:
     """``num_envs`` host envs with auto-reset; env i is seeded with ``seeds[i]``."""
@@ -99,6 +124,15 @@ class HostVecEnv:
             self._obs[i] = env.reset(first=True)
         self._t[:] = 0
         return self._obs.copy()
+
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly where we are (picklable)."""
+        return {"envs": [env.get_state() for env in self.envs], "obs": self._obs.copy(), "t": self._t.copy()}
+
+    def set_state(self, state: dict) -> None:
+        for env, s in zip(self.envs, state["envs"]):
+            env.set_state(s)
+        self._obs, self._t = state["obs"].copy(), state["t"].copy()
 
     def step(self, action: np.ndarray) -> EnvStep:
         action = np.asarray(action, np.float64)
