@@ -147,6 +147,53 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
             "updates_per_s_total": seeds * updates * steps / med}
 
 
+def shim_brax_replication() -> None:
+    """brax 0.14.2's SAC calls ``jax.device_put_replicated``, which current jax removed: stand in
+    a stack-and-``device_put`` (one copy per device, leading device axis, as before)."""
+    if getattr(jax, "_dea_mjx_shim", False):
+        return
+
+    def device_put_replicated(tree, devices):
+        stacked = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * len(devices)), tree)
+        return jax.device_put(stacked, devices[0]) if len(devices) == 1 else jax.device_put(stacked)
+
+    jax.device_put_replicated = device_put_replicated
+    jax._dea_mjx_shim = True
+
+
+def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: int) -> dict:
+    """The peer: ``brax.training.agents.sac`` (2 critics) on the same task, envs, batch, U."""
+    from brax.training.agents.sac import train as brax_sac
+
+    from envs import get_task
+    from envs.mjx import load_upstream
+
+    shim_brax_replication()
+    task = get_task(env_name)
+    reports = []
+    start = time.perf_counter()
+
+    def progress(step, metrics):
+        reports.append((step, time.perf_counter() - start, dict(metrics)))
+
+    extra = {}
+    if task.playground_name is not None:  # Playground envs need Playground's Brax wrapper
+        from mujoco_playground import wrapper
+
+        extra["wrap_env_fn"] = wrapper.wrap_for_brax_training
+    brax_sac.train(environment=load_upstream(task), num_timesteps=steps, **extra,
+                   episode_length=task.episode_length, num_envs=envs, num_eval_envs=16,
+                   batch_size=batch, grad_updates_per_step=updates, min_replay_size=8192,
+                   max_replay_size=1_000_000, num_evals=4, progress_fn=progress, seed=0)
+    sps = [float(m["training/sps"]) for _, _, m in reports if "training/sps" in m]
+    return {"kind": "brax", "mode": "massive", "env": env_name, "parallel_envs": envs,
+            "ensemble_size": 2, "updates_per_step": updates, "batch_size": batch,
+            "compile_s": reports[1][1] - reports[0][1] if len(reports) > 1 else float("nan"),
+            "env_steps_per_s": statistics.median(sps) if sps else float("nan"),
+            "updates_per_s": (statistics.median(sps) if sps else float("nan")) * updates / envs,
+            "total_s": time.perf_counter() - start, "reports": len(reports)}
+
+
 def markdown(results: list[dict]) -> str:
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s | updates/s | compile s | peak MiB |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -166,7 +213,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="CPU-sized: 2-8 envs, short chunks")
     parser.add_argument("--envs", default="ant,cheetah-run,humanoid-run")
     parser.add_argument("--parallel", default="256,1024,4096")
-    parser.add_argument("--modes", default="massive,faithful", help="which parts to run")
+    parser.add_argument("--modes", default="massive,peer,faithful",
+                        help="comma list of: massive (ours + env_only), peer (Brax SAC), faithful")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
@@ -186,6 +234,14 @@ def main(argv=None) -> int:
             results.append(bench_massive(name, n, 10, 1, 256, iters, repeats, 100_000 if args.quick else 1_000_000))
             results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
             print(json.dumps(results[-1]), flush=True)
+    for name in envs if "peer" in modes else []:
+        for n in parallel:
+            results.append(bench_brax_sac(name, n, 1, 256, 40 * n + 8192 if args.quick else 1_000_000))
+            print(json.dumps(results[-1]), flush=True)
+            ours = [r for r in results if r["kind"] == "dea" and r.get("env") == name
+                    and r.get("parallel_envs") == n]
+            if ours:
+                results[-1]["dea_over_brax"] = ours[-1]["env_steps_per_s"] / results[-1]["env_steps_per_s"]
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)
