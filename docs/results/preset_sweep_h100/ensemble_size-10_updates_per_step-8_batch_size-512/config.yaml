@@ -1,0 +1,50 @@
+env: ant
+backend: mjx
+algo: dea
+regime: massive
+parallel_envs: 1024
+seeds: 1
+seed: 0
+total_steps: 2000000
+warmup_steps: 8192
+updates_per_step: 8
+batch_size: 512
+buffer_size: 1000000
+ensemble_size: 10
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: true
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: updated
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: true
+reward_scale: 1.0
+episode_length: 1000
+action_repeat: 1
+eval_every: 1000000
+eval_episodes: 16
+log_every: 200000
+out_dir: runs/sweep/ensemble_size-10_updates_per_step-8_batch_size-512
+progress: false
+checkpoint_every: 0
+keep: 2
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 4.0
+  vector_steps: 1954
+  devices: 1
+  platform: gpu
