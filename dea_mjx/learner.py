@@ -95,6 +95,10 @@ class LearnerSpec:
     kappa_critics: str = flax.struct.field(pytree_node=False, default="updated")
     policy_delay: int = flax.struct.field(pytree_node=False, default=1)
     redq_subset_size: int = flax.struct.field(pytree_node=False, default=2)
+    # Data parallel (dea_mjx/parallel.py): the mesh axis whose devices each hold a slice of
+    # the minibatch; every gradient and metric is averaged over it, so replicated parameters
+    # stay identical on every device. None: one device.
+    axis_name: str | None = flax.struct.field(pytree_node=False, default=None)
 
     @property
     def entropy_target(self) -> float:
@@ -188,6 +192,11 @@ def make_learner(spec: LearnerSpec) -> Learner:
     learns_kappa = spec.rule == "dea" and spec.learn_kappa
     n = spec.ensemble_size
 
+    def all_mean(tree):
+        """The mean over the data-parallel devices (every loss here is a batch mean, so the
+        mean of the per-device gradients is the gradient on the whole minibatch)."""
+        return tree if spec.axis_name is None else jax.lax.pmean(tree, spec.axis_name)
+
     def init(key: jax.Array) -> LearnerState:
         k_actor, k_critic = jax.random.split(key)
         obs = jnp.zeros((1, spec.obs_size))
@@ -242,6 +251,7 @@ def make_learner(spec: LearnerSpec) -> Learner:
             return loss, q
 
         (c_loss, q_sa), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic_params)
+        c_grads = all_mean(c_grads)
         c_updates, critic_opt = critic_tx.update(c_grads, state.critic_opt, state.critic_params)
         critic_params = optax.apply_updates(state.critic_params, c_updates)
 
@@ -273,13 +283,13 @@ def make_learner(spec: LearnerSpec) -> Learner:
             (kb_loss, kb_info), kb_grad = jax.value_and_grad(kappa_bar_loss, has_aux=True)(
                 rho_bar, q_tilde, bootstrap_base, m_bar, d_bar, discount
             )
-            kb_update, rho_bar_opt = kappa_tx.update(kb_grad, rho_bar_opt, rho_bar)
+            kb_update, rho_bar_opt = kappa_tx.update(all_mean(kb_grad), rho_bar_opt, rho_bar)
             rho_bar = optax.apply_updates(rho_bar, kb_update)
 
             # Line 9 sees the κ̄ line 8 just produced.
             y_new = bootstrap_base + discount * (m_bar + agg.kappa_from_rho(rho_bar) * d_bar)
             (k_loss, k_info), k_grad = jax.value_and_grad(kappa_loss, has_aux=True)(rho, m, d, y_new)
-            k_update, rho_opt = kappa_tx.update(k_grad, rho_opt, rho)
+            k_update, rho_opt = kappa_tx.update(all_mean(k_grad), rho_opt, rho)
             rho = optax.apply_updates(rho, k_update)
             metrics |= {"kappa/bar_loss": kb_loss, "kappa/actor_loss": k_loss, **kb_info, **k_info}
         kappa = agg.kappa_from_rho(rho)
@@ -295,14 +305,14 @@ def make_learner(spec: LearnerSpec) -> Learner:
             (a_loss, log_prob), a_grads = jax.value_and_grad(actor_loss, has_aux=True)(
                 state.actor_params
             )
-            a_updates, actor_opt = actor_tx.update(a_grads, state.actor_opt, state.actor_params)
+            a_updates, actor_opt = actor_tx.update(all_mean(a_grads), state.actor_opt, state.actor_params)
             actor_params = optax.apply_updates(state.actor_params, a_updates)
             entropy_gap = jax.lax.stop_gradient(-log_prob - spec.entropy_target)
 
             def alpha_loss(log_alpha):
                 return jnp.mean(log_alpha * entropy_gap)
 
-            al_grad = jax.grad(alpha_loss)(state.log_alpha)
+            al_grad = all_mean(jax.grad(alpha_loss)(state.log_alpha))
             al_update, alpha_opt = alpha_tx.update(al_grad, state.alpha_opt, state.log_alpha)
             log_alpha = optax.apply_updates(state.log_alpha, al_update)
             return actor_params, actor_opt, log_alpha, alpha_opt, a_loss, -jnp.mean(log_prob)
@@ -338,6 +348,6 @@ def make_learner(spec: LearnerSpec) -> Learner:
             "kappa/bar": agg.kappa_from_rho(rho_bar),
             "kappa/actor": kappa,
         }
-        return new_state, metrics
+        return new_state, all_mean(metrics)
 
     return Learner(init=init, update=update, actor=actor, critic=critic)

@@ -21,10 +21,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    from dea_mjx.parallel import maybe_initialize_distributed
     from dea_mjx.reliability import DivergenceError, StopRequested
     from dea_mjx.runner import train
 
     try:
+        maybe_initialize_distributed()
         summary = train(cfg)
     except ConfigError as err:  # found once the task is known: preflight, resume checks
         print(f"error: {err}", file=sys.stderr)

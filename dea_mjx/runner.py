@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from omegaconf import OmegaConf
 
-from dea_mjx import reliability
+from dea_mjx import parallel, reliability
 from dea_mjx.checkpoint import Checkpointer, shape_changes
 from dea_mjx.config import Config, ConfigError
 from dea_mjx.logger import MetricsLogger, truncate_metrics
@@ -47,10 +47,10 @@ def resolved_config(cfg: Config, backend: str) -> dict:
     return {**cfg.to_dict(), "backend": backend, "hidden_sizes": list(cfg.hidden_sizes)}
 
 
-def write_config(cfg: Config, out: Path, backend: str) -> None:
+def write_config(cfg: Config, out: Path, backend: str, spread: parallel.Spread) -> None:
     resolved = resolved_config(cfg, backend)
     resolved["derived"] = {"replay_ratio": cfg.replay_ratio, "vector_steps": cfg.vector_steps,
-                           "devices": jax.device_count(), "platform": jax.default_backend()}
+                           "platform": jax.default_backend(), **spread.describe()}
     (out / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(resolved)))
 
 
@@ -98,12 +98,15 @@ def train(cfg: Config) -> Summary:
 
     task = get_task(cfg.env)
     backend = resolve_backend(task, cfg.backend)
+    devices = parallel.device_count(cfg)
+    parallel.check_divisible(cfg, devices, backend)
+    spread = parallel.Spread(cfg, devices)
     estimate = reliability.preflight(cfg, task.obs_size, task.action_size)
     out = make_out_dir(cfg)
     if cfg.resume:
         check_resume(cfg, out, backend)
     else:
-        write_config(cfg, out, backend)
+        write_config(cfg, out, backend, spread)
     ckpt = Checkpointer(out / "checkpoints", cfg.keep)
     if cfg.resume:  # log points after the checkpoint we continue from are redone
         truncate_metrics(out / "metrics.jsonl", ckpt.meta(ckpt.latest())["env_steps"])
@@ -111,14 +114,14 @@ def train(cfg: Config) -> Summary:
     try:
         with reliability.SignalStop() as stop:
             runner = _train_mjx if backend == "mjx" else _train_host
-            summary = runner(cfg, out, logger, ckpt, stop)
+            summary = runner(cfg, out, logger, ckpt, stop, spread)
     finally:
         logger.close()
         ckpt.close()
     stats = jax.devices()[0].memory_stats() or {}
     summary |= {"out_dir": str(out), "backend": backend, "device": jax.devices()[0].device_kind,
                 "peak_device_bytes": stats.get("peak_bytes_in_use"),
-                "estimated_bytes": estimate["total"]}
+                "estimated_bytes": estimate["total"], **spread.describe()}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -142,25 +145,31 @@ def _after_log_point(cfg, ckpt, stop, state, metrics, meta, final: bool, before:
             f"written: continue with resume=true out_dir=<this run>")
 
 
-def _train_mjx(cfg, out, logger, ckpt, stop) -> Summary:
+def _train_mjx(cfg, out, logger, ckpt, stop, spread: parallel.Spread) -> Summary:
     from dea_mjx.train import make_mjx_train
     from envs import MjxVecEnv, get_task
 
     task = get_task(cfg.env)
     lengths = task_lengths(cfg)
-    env = MjxVecEnv(task, cfg.parallel_envs, **lengths)
+    local = parallel.local_config(cfg, spread.devices)  # one device's slice under "data"
+    env = MjxVecEnv(task, local.parallel_envs, **lengths)
     eval_env = MjxVecEnv(task, cfg.eval_episodes, **lengths)
-    trainer = make_mjx_train(cfg, env, eval_env)
+    trainer = make_mjx_train(local, env, eval_env, spread.axis_name)
 
     t0 = time.time()
-    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
+    state = jax.jit(spread.per_seed(trainer.init))(spread.init_keys(seed_keys(cfg)))
     state, meta, _ = _restore(cfg, ckpt, state)
-    evaluate = jax.jit(jax.vmap(trainer.evaluate))
+    if spread.data:  # the parameters are replicated: evaluate device 0's copy
+        vmapped_eval = jax.jit(jax.vmap(trainer.evaluate))
+        evaluate = lambda state, keys: vmapped_eval(spread.first_device(state), keys)  # noqa: E731
+    else:
+        evaluate = jax.jit(spread.per_seed(trainer.evaluate, seeded=2))
+    chunks = {flag: spread.per_seed(trainer.train_chunk if flag else trainer.warmup_chunk, shared=1)
+              for flag in (False, True)}
 
     @partial(jax.jit, static_argnums=2, donate_argnums=0)
     def run_chunk(state, iterations, learning):
-        fn = trainer.train_chunk if learning else trainer.warmup_chunk
-        return jax.vmap(fn, in_axes=(0, None))(state, iterations)
+        return chunks[learning](state, iterations)
 
     per_chunk = max(1, cfg.log_every // cfg.parallel_envs)
     warmup = min(cfg.warmup_vector_steps, cfg.vector_steps)
@@ -176,7 +185,7 @@ def _train_mjx(cfg, out, logger, ckpt, stop) -> Summary:
         iterations, learning = plan[index]
         start = time.time()
         state, metrics = run_chunk(state, jnp.int32(iterations), learning)
-        metrics = jax.device_get(metrics)
+        metrics = jax.device_get(spread.first_device(metrics))  # data: the same on every device
         elapsed = time.time() - start
         if compile_s is None and learning:
             compile_s = elapsed  # first learning chunk: includes its compilation
@@ -187,7 +196,7 @@ def _train_mjx(cfg, out, logger, ckpt, stop) -> Summary:
         record |= metrics
         final = index == len(plan) - 1
         if learning and (final or _eval_due(cfg, before, env_steps)):
-            last_eval = np.asarray(evaluate(state, eval_key(cfg, eval_count)))
+            last_eval = np.asarray(evaluate(state, spread.place_seeds(eval_key(cfg, eval_count))))
             eval_count += 1
             record["eval/return"] = last_eval
         record["updates"] = max(0, iteration - warmup) * cfg.updates_per_step
@@ -195,16 +204,17 @@ def _train_mjx(cfg, out, logger, ckpt, stop) -> Summary:
         meta = {"step": index + 1, "iteration": iteration, "eval_count": eval_count,
                 "env_steps": env_steps, "last_eval": _listify(last_eval)}
         _after_log_point(cfg, ckpt, stop, state, metrics, meta, final, before)
-    save_params(out, state.learner)
+    save_params(out, spread.first_device(state).learner)
     return {"env_steps": iteration * cfg.parallel_envs, "eval_return": _listify(last_eval),
-            "wall_s": time.time() - t0, "first_learning_chunk_s": compile_s}
+            "wall_s": time.time() - t0, "first_learning_chunk_s": compile_s,
+            "replica_gap": spread.replica_gap(state.learner)}
 
 
 def _listify(x):
     return None if x is None else np.asarray(x).tolist()
 
 
-def _train_host(cfg, out, logger, ckpt, stop) -> Summary:
+def _train_host(cfg, out, logger, ckpt, stop, spread: parallel.Spread) -> Summary:
     from dea_mjx.evaluate import host_evaluate
     from dea_mjx.train import make_host_train
     from envs import get_task
@@ -220,11 +230,12 @@ def _train_host(cfg, out, logger, ckpt, stop) -> Summary:
     trainer = make_host_train(cfg, task.obs_size, task.action_size, E)
 
     t0 = time.time()
-    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
-    warmup_step = jax.jit(jax.vmap(trainer.warmup_step), donate_argnums=0)
-    train_step = jax.jit(jax.vmap(trainer.train_step), donate_argnums=0)
-    first_action = jax.jit(jax.vmap(trainer.first_action, in_axes=(0, 0, None)), static_argnums=2)
-    greedy = jax.jit(jax.vmap(trainer.greedy))
+    state = jax.jit(spread.per_seed(trainer.init))(spread.place_seeds(seed_keys(cfg)))
+    warmup_step = jax.jit(spread.per_seed(trainer.warmup_step, seeded=5), donate_argnums=0)
+    train_step = jax.jit(spread.per_seed(trainer.train_step, seeded=5), donate_argnums=0)
+    first = {flag: jax.jit(spread.per_seed(partial(trainer.first_action, learning=flag), seeded=2))
+             for flag in (False, True)}
+    greedy = jax.jit(spread.per_seed(trainer.greedy, seeded=2))
 
     def shaped(x):
         return np.asarray(x).reshape((S, E) + np.shape(x)[1:])
@@ -233,7 +244,7 @@ def _train_host(cfg, out, logger, ckpt, stop) -> Summary:
     obs = shaped(env.reset())
     state, meta, host = _restore(cfg, ckpt, state)
     if meta is None:
-        state, action = first_action(state, obs, warmup == 0)
+        state, action = first[warmup == 0](state, obs)
         action = np.asarray(action)
         returns = np.zeros(S * E)
         start_t, eval_count, last_eval = 0, 0, None

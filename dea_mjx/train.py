@@ -44,7 +44,7 @@ class TrainState:
     env_steps: jax.Array  # env steps taken by this seed
 
 
-def learner_spec(cfg: Config, obs_size: int, action_size: int) -> LearnerSpec:
+def learner_spec(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> LearnerSpec:
     return LearnerSpec(
         obs_size=obs_size, action_size=action_size, rule=cfg.rule,
         ensemble_size=cfg.ensemble_size, hidden=tuple(cfg.hidden_sizes),
@@ -53,7 +53,7 @@ def learner_spec(cfg: Config, obs_size: int, action_size: int) -> LearnerSpec:
         kappa_lr=cfg.kappa_lr, alpha_init=cfg.alpha_init, target_entropy=cfg.target_entropy,
         kappa_bar_init=cfg.kappa_bar_init, kappa_init=cfg.kappa_init, learn_kappa=cfg.learn_kappa,
         kappa_critics=cfg.kappa_critics, policy_delay=cfg.policy_delay,
-        redq_subset_size=cfg.redq_subset_size,
+        redq_subset_size=cfg.redq_subset_size, axis_name=axis_name,
     )
 
 
@@ -75,8 +75,9 @@ class Core(NamedTuple):
     greedy: Any  # (learner params, stats, obs) -> action
 
 
-def make_core(cfg: Config, obs_size: int, action_size: int) -> Core:
-    learner = make_learner(learner_spec(cfg, obs_size, action_size))
+def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> Core:
+    """``axis_name``: the data-parallel mesh axis (see dea_mjx/parallel.py), None on one device."""
+    learner = make_learner(learner_spec(cfg, obs_size, action_size, axis_name))
     updates, batch_size = cfg.updates_per_step, cfg.batch_size
 
     def normalize(stats, obs):
@@ -117,13 +118,14 @@ def make_core(cfg: Config, obs_size: int, action_size: int) -> Core:
     return Core(learner, init_state, normalize, learn, policy, greedy)
 
 
-def _record(state: TrainState, obs, action, step, reward_scale: float) -> TrainState:
-    """Inserts one vector step's transitions and updates the observation statistics."""
+def _record(state: TrainState, obs, action, step, reward_scale: float, axis_name=None) -> TrainState:
+    """Inserts one vector step's transitions and updates the observation statistics (over
+    every data-parallel device's envs, so all devices normalise alike)."""
     row = Batch(obs=obs, action=action, reward=step.reward * reward_scale, next_obs=step.next_obs,
                 terminated=step.terminated.astype(jnp.float32))
     stats = state.obs_stats
     if not isinstance(stats, jax.Array):  # running statistics are on
-        stats = running_statistics.update(stats, obs)
+        stats = running_statistics.update(stats, obs, pmap_axis_name=axis_name)
     return state.replace(replay=buffer.add(state.replay, row), obs_stats=stats,
                          env_steps=state.env_steps + obs.shape[0])
 
@@ -143,14 +145,25 @@ class MjxTrain(NamedTuple):
     evaluate: Any  # (TrainState, key) -> mean deterministic episode return
 
 
-def make_mjx_train(cfg: Config, env, eval_env) -> MjxTrain:
-    """The mjx path for one seed."""
-    core = make_core(cfg, env.obs_size, env.action_size)
+def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> MjxTrain:
+    """The mjx path for one seed.
+
+    With ``axis_name`` (data parallel), this is one device's part of the seed: ``env`` and
+    ``cfg``'s buffer and batch sizes are that device's slice; the learner starts identical on
+    every device, while env resets and the RNG stream differ per device."""
+    core = make_core(cfg, env.obs_size, env.action_size, axis_name)
+
+    def per_device(key):
+        return key if axis_name is None else jax.random.fold_in(key, jax.lax.axis_index(axis_name))
+
+    def all_sum(x):
+        return x if axis_name is None else jax.lax.psum(x, axis_name)
 
     def init(key):
         k_env, k_state = jax.random.split(key)
-        env_state, obs = env.reset(k_env)
-        return core.init_state(k_state, env_state, obs)
+        env_state, obs = env.reset(per_device(k_env))
+        state = core.init_state(k_state, env_state, obs)
+        return state.replace(key=per_device(state.key))
 
     def collect(state: TrainState, key, random: bool):
         if random:
@@ -159,7 +172,7 @@ def make_mjx_train(cfg: Config, env, eval_env) -> MjxTrain:
             action = core.policy(state, state.obs, key)
         returns_before = state.env.episode_return
         env_state, step = env.step(state.env, action)
-        state = _record(state, state.obs, action, step, cfg.reward_scale)
+        state = _record(state, state.obs, action, step, cfg.reward_scale, axis_name)
         return state.replace(env=env_state, obs=step.obs), _episode_metrics(returns_before, step)
 
     def iteration(state, key, learning: bool):
@@ -183,7 +196,7 @@ def make_mjx_train(cfg: Config, env, eval_env) -> MjxTrain:
             return state, jax.tree.map(lambda a, b: a + b, sums, metrics)
 
         state, sums = jax.lax.fori_loop(0, iterations, body, (state, zeros))
-        episodes, return_sum = sums.pop("episodes"), sums.pop("return_sum")
+        episodes, return_sum = all_sum(sums.pop("episodes")), all_sum(sums.pop("return_sum"))
         metrics = jax.tree.map(lambda x: x / jnp.maximum(iterations, 1), sums)
         metrics["train/episodes"] = episodes
         metrics["train/return"] = jnp.where(episodes > 0, return_sum / jnp.maximum(episodes, 1), jnp.nan)

@@ -58,7 +58,23 @@ def bootstrap_ci(x: np.ndarray, stat=iqm, reps: int = 2000, seed: int = 0) -> tu
     return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
 
 
-def summarise(runs: list[dict]) -> list[dict]:
+def eval_times(run: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(wall seconds since the run's start, mean eval return over its seeds) per eval point."""
+    rows = [r for r in run["rows"] if r.get("eval/return") is not None and "time/elapsed" in r]
+    seeds = run["cfg"]["seeds"]
+    elapsed = np.asarray([np.nanmax(np.asarray(r["time/elapsed"], float)) for r in rows], float)
+    returns = np.asarray([np.nanmean(per_seed(r["eval/return"], seeds)) for r in rows], float)
+    return elapsed, returns
+
+
+def time_to_reach(run: dict, target: float) -> float:
+    """Wall seconds until the run's seed-mean eval return first reaches ``target`` (NaN: never)."""
+    elapsed, returns = eval_times(run)
+    hit = np.flatnonzero(returns >= target)
+    return float(elapsed[hit[0]]) if hit.size else float("nan")
+
+
+def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
     groups = defaultdict(list)
     for run in runs:
         groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
@@ -76,7 +92,14 @@ def summarise(runs: list[dict]) -> list[dict]:
         table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),
                       "final": float(np.nanmean(finals)) if finals.size else float("nan"),
                       "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
-                      "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan")})
+                      "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
+                      "wall_s": float(np.median([eval_times(r)[0][-1] for r in members
+                                                 if eval_times(r)[0].size] or [np.nan]))})
+    for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
+        target = next((r["final"] for r in table if r["env"] == row["env"] and r["algo"] == peer), None)
+        members = groups[(row["env"], row["algo"])]
+        row["s_to_peer_final"] = (float(np.median([time_to_reach(r, target) for r in members]))
+                                  if target is not None else float("nan"))
     return table
 
 
@@ -93,10 +116,12 @@ def average_ranks(table: list[dict]) -> dict:
 
 
 def markdown(table: list[dict], ranks: dict) -> str:
-    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC |", "|---|---|---|---|---|---|"]
+    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | wall s | s to peer final |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in table:
         lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {r['final']:.1f} | "
-                     f"{r['iqm']:.1f} [{r['iqm_lo']:.1f}, {r['iqm_hi']:.1f}] | {r['aulc']:.1f} |")
+                     f"{r['iqm']:.1f} [{r['iqm_lo']:.1f}, {r['iqm_hi']:.1f}] | {r['aulc']:.1f} | "
+                     f"{r['wall_s']:.0f} | {r['s_to_peer_final']:.0f} |")
     if len({r["algo"] for r in table}) > 1:
         lines += ["", "| algo | avg rank final | avg rank IQM | avg rank AULC |", "|---|---|---|---|"]
         for algo, d in sorted(ranks.items()):

@@ -1,0 +1,94 @@
+"""The Brax SAC peer as a run of our own format, so ``tools/report.py`` reads it beside ours.
+
+``python tools/brax_peer.py --env cheetah-run --seeds 5 --out runs/study/cheetah-run/brax-sac``
+
+Trains ``brax.training.agents.sac`` (always 2 critics) with MuJoCo Playground's DMC SAC preset
+(``brax_sac_config``: 128 envs, batch 512, 8 updates per vector step, lr 1e-3, LayerNorm critic,
+obs normalisation) unless overridden, one seed after another (Brax does not vmap seeds), and
+writes ``seed_<i>/config.yaml`` + ``seed_<i>/metrics.jsonl`` with ``env_steps``,
+``eval/return`` and ``time/elapsed`` (wall seconds since the seed's start, compilation included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def preset(task) -> dict:
+    """Playground's tuned Brax SAC config for the task (its DMC preset), as plain kwargs."""
+    from mujoco_playground.config import dm_control_suite_params
+
+    cfg = dm_control_suite_params.brax_sac_config(task.playground_name).to_dict()
+    cfg.pop("num_resets_per_eval", None)  # a PPO-era key brax's SAC train() does not take
+    return cfg
+
+
+def train_seed(task, cfg: dict, seed: int, out: Path) -> dict:
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as brax_sac
+    from mujoco_playground import wrapper
+
+    from envs.mjx import load_upstream
+    from tools.benchmark import shim_brax_replication
+
+    shim_brax_replication()
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"env": task.name, "algo": "brax-sac", "seeds": 1, "seed": seed, "backend": "mjx",
+              "ensemble_size": 2, "peer": "brax.training.agents.sac", **cfg}
+    (out / "config.yaml").write_text(json.dumps(config, indent=1) + "\n")  # JSON is YAML
+    kwargs = dict(cfg)
+    factory = functools.partial(sac_networks.make_sac_networks, **kwargs.pop("network_factory", {}))
+    start = time.perf_counter()
+    with open(out / "metrics.jsonl", "w") as log:
+        def progress(step, metrics):
+            row = {"env_steps": int(step), "time/elapsed": time.perf_counter() - start}
+            if "eval/episode_reward" in metrics:
+                row["eval/return"] = float(metrics["eval/episode_reward"])
+            if "training/sps" in metrics:
+                row["time/sps"] = float(metrics["training/sps"])
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            print(f"brax-sac {task.name} seed {seed}: {row}", flush=True)
+
+        brax_sac.train(environment=load_upstream(task), wrap_env_fn=wrapper.wrap_for_brax_training,
+                       network_factory=factory, progress_fn=progress, seed=seed, **kwargs)
+    return {"seed": seed, "wall_s": time.perf_counter() - start}
+
+
+def main(argv=None) -> int:
+    from envs import get_task
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--steps", type=int, default=0, help="env steps (0 = the preset's)")
+    parser.add_argument("--num-envs", type=int, default=0, help="parallel envs (0 = the preset's)")
+    parser.add_argument("--num-evals", type=int, default=0, help="eval points (0 = the preset's)")
+    parser.add_argument("--min-replay", type=int, default=0, help="prefill size (0 = the preset's)")
+    args = parser.parse_args(argv)
+    task = get_task(args.env)
+    if task.playground_name is None:
+        parser.error(f"--env {args.env!r} has no Playground preset; choose a dm_control task with an mjx port")
+    cfg = preset(task)
+    for key, value in (("num_timesteps", args.steps), ("num_envs", args.num_envs),
+                       ("num_evals", args.num_evals), ("min_replay_size", args.min_replay)):
+        if value:
+            cfg[key] = value
+    cfg["max_replay_size"] = min(cfg["max_replay_size"], 1_000_000)  # as ours: 1M rows per seed
+    for i in range(args.seeds):
+        done = train_seed(task, cfg, args.seed + i, args.out / f"seed_{args.seed + i}")
+        print(f"done brax-sac {task.name} seed {done['seed']} in {done['wall_s']:.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
