@@ -22,7 +22,8 @@ import orbax.checkpoint as ocp
 # Keys that fix array shapes or the state layout: a resume may not change them.
 SHAPE_KEYS = ("env", "backend", "algo", "parallel_envs", "seeds", "buffer_size", "ensemble_size",
               "hidden_sizes", "critic_layer_norm", "normalize_obs", "updates_per_step",
-              "batch_size", "eval_episodes", "episode_length", "action_repeat")
+              "batch_size", "eval_episodes", "episode_length", "action_repeat",
+              "devices", "device_strategy")  # data parallel adds a device axis
 
 
 class Checkpointer:
