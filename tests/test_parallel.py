@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-COMMON = ["env=cartpole-balance", "total_steps=600", "warmup_steps=200", "log_every=200",
+COMMON = ["env=cartpole-balance", "total_steps=600", "warmup_steps=0", "log_every=200",
           "eval_every=0", "eval_episodes=2", "batch_size=32", "buffer_size=2000",
           "progress=false", "hidden_sizes=[32,32]"]
 

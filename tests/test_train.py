@@ -82,7 +82,7 @@ def test_metrics_file_is_complete(tmp_path):
 
 
 def test_cli_cheetah_run_with_two_envs(tmp_path):
-    code = main(["env=cheetah-run", "parallel_envs=2", "total_steps=40", "warmup_steps=20",
+    code = main(["env=cheetah-run", "parallel_envs=2", "total_steps=40", "warmup_steps=0",
                  "batch_size=16", "hidden_sizes=[16]", "log_every=20", "eval_episodes=1",
                  "episode_length=10", "progress=false", f"out_dir={tmp_path}"])
     assert code == 0

@@ -25,6 +25,24 @@ def read_run(run_dir: Path) -> dict:
     return {"dir": run_dir, "cfg": cfg, "rows": rows}
 
 
+# Config keys that make two runs of one env and algorithm different experiments: where they
+# differ, the runs are reported apart, labelled ``algo[key=value,...]``.
+VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
+                "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "backend")
+
+
+def label_variants(runs: list[dict]) -> None:
+    """Sets ``run["label"]``: the algorithm, plus the variant keys that differ within its env."""
+    groups = defaultdict(list)
+    for run in runs:
+        groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+    for members in groups.values():
+        differ = [k for k in VARIANT_KEYS if len({str(m["cfg"].get(k)) for m in members}) > 1]
+        for run in members:
+            extra = ",".join(f"{k}={run['cfg'].get(k)}" for k in differ)
+            run["label"] = run["cfg"]["algo"] + (f"[{extra}]" if extra else "")
+
+
 def per_seed(value, seeds: int) -> np.ndarray:
     """A metric as [seeds] (scalars are one seed; nulls become NaN)."""
     arr = np.asarray([np.nan if v is None else v for v in (value if isinstance(value, list) else [value])], float)
@@ -75,9 +93,11 @@ def time_to_reach(run: dict, target: float) -> float:
 
 
 def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
+    if any("label" not in run for run in runs):
+        label_variants(runs)
     groups = defaultdict(list)
     for run in runs:
-        groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+        groups[(run["cfg"]["env"], run["label"])].append(run)
     table = []
     for (env, algo), members in sorted(groups.items()):
         finals, aulcs = [], []
@@ -140,8 +160,8 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
     for env in envs:
         env_runs = [r for r in runs if r["cfg"]["env"] == env]
         fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-        for algo in sorted({r["cfg"]["algo"] for r in env_runs}):
-            for run in (r for r in env_runs if r["cfg"]["algo"] == algo):
+        for algo in sorted({r["label"] for r in env_runs}):
+            for run in (r for r in env_runs if r["label"] == algo):
                 steps, values = series(run, "eval/return")
                 if len(steps):
                     mean = np.nanmean(values, axis=1)
@@ -150,7 +170,7 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
                 steps, values = series(run, "ensemble/disagreement")
                 if len(steps):
                     axes[2].plot(steps, np.nanmean(values, axis=1), label=algo)
-                if algo == "dea":
+                if run["cfg"]["algo"] == "dea":
                     for key, style in (("kappa/bar", "-"), ("kappa/actor", "--")):
                         steps, values = series(run, key)
                         for s in range(values.shape[1]):
@@ -181,6 +201,7 @@ def main(argv=None) -> int:
     if not run_dirs:
         parser.error(f"no metrics.jsonl under {', '.join(map(str, args.runs))}")
     runs = [read_run(d) for d in run_dirs]
+    label_variants(runs)
     args.out.mkdir(parents=True, exist_ok=True)
     table = summarise(runs)
     ranks = average_ranks(table)

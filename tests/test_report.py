@@ -1,0 +1,53 @@
+"""tools/report.py on hand-made runs: IQM, AULC, variants kept apart, time to the peer's final."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def report():
+    spec = importlib.util.spec_from_file_location("report", ROOT / "tools" / "report.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_run(path: Path, cfg: dict, rows: list[dict]) -> None:
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(json.dumps(cfg))
+    (path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def test_iqm_drops_the_outer_quartiles(report):
+    assert report.iqm(np.array([0.0, 1.0, 2.0, 100.0])) == 1.5
+    assert report.iqm(np.array([5.0])) == 5.0
+
+
+def test_table_variants_and_time_to_peer_final(report, tmp_path):
+    base = {"env": "cheetah-run", "seeds": 2, "ensemble_size": 10}
+    write_run(tmp_path / "dea", {**base, "algo": "dea"}, [
+        {"env_steps": 100, "time/elapsed": 10.0, "eval/return": [100.0, 300.0]},
+        {"env_steps": 200, "time/elapsed": 20.0, "eval/return": [500.0, 700.0]}])
+    write_run(tmp_path / "sac_n2", {**base, "algo": "sac", "ensemble_size": 2}, [
+        {"env_steps": 200, "time/elapsed": 5.0, "eval/return": [50.0, 50.0]}])
+    write_run(tmp_path / "sac_n10", {**base, "algo": "sac"}, [
+        {"env_steps": 200, "time/elapsed": 5.0, "eval/return": [60.0, 80.0]}])
+    write_run(tmp_path / "peer", {"env": "cheetah-run", "algo": "brax-sac", "seeds": 1}, [
+        {"env_steps": 0, "time/elapsed": 3.0, "eval/return": 1.0},
+        {"env_steps": 200, "time/elapsed": 40.0, "eval/return": 400.0}])
+    out = tmp_path / "report"
+    assert report.main([str(tmp_path), "--out", str(out)]) == 0
+    rows = {r["algo"]: r for r in report.summarise(
+        [report.read_run(tmp_path / d) for d in ("dea", "sac_n2", "sac_n10", "peer")])}
+    assert set(rows) == {"dea", "sac[ensemble_size=2]", "sac[ensemble_size=10]", "brax-sac"}
+    dea = rows["dea"]
+    assert dea["final"] == 600.0 and dea["aulc"] == 400.0 and dea["seeds"] == 2
+    assert dea["s_to_peer_final"] == 20.0  # seed mean 200 at 10 s, 600 ≥ 400 at 20 s
+    assert np.isnan(rows["sac[ensemble_size=2]"]["s_to_peer_final"])  # never reaches 400
+    assert (out / "summary.md").exists() and (out / "cheetah-run.png").exists()
