@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dea_mjx.logger import read_metrics
+
 ROOT = Path(__file__).resolve().parent.parent
 COMMON = ["env=cartpole-balance", "total_steps=600", "warmup_steps=0", "log_every=200",
           "eval_every=0", "eval_episodes=2", "batch_size=32", "buffer_size=2000",
@@ -34,7 +36,7 @@ def run_two_device(tmp_path: Path, runs: dict[str, list[str]]) -> None:
 
 
 def rows(path: Path) -> list[dict]:
-    return [json.loads(line) for line in (path / "metrics.jsonl").read_text().splitlines()]
+    return read_metrics(path / "metrics.jsonl")
 
 
 def learned(path: Path, key: str) -> np.ndarray:

@@ -114,15 +114,17 @@ def bench_massive(env_name: str, envs: int, ensemble: int, updates: int, batch: 
 
 
 def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int, seeds: int,
-                   steps: int, repeats: int, batch: int = 256) -> dict:
-    """Ours, faithful mode: the host path's per-env-step jitted call on a filled buffer."""
+                   steps: int, repeats: int, batch: int = 256, buffer: int = 100_000,
+                   overrides: tuple[str, ...] = ()) -> dict:
+    """Ours, faithful mode: the host path's per-env-step jitted call (store, U updates, next
+    action), ``steps`` calls per timed chunk; ``overrides`` are extra ``key=value`` settings."""
     from dea_mjx.config import load_config
     from dea_mjx.runner import seed_keys
     from dea_mjx.train import make_host_train
     from envs.mjx import EnvStep
 
     cfg = load_config(["env=Hopper-v5", f"ensemble_size={ensemble}", f"updates_per_step={updates}",
-                       f"seeds={seeds}", f"batch_size={batch}", "buffer_size=100000"])
+                       f"seeds={seeds}", f"batch_size={batch}", f"buffer_size={buffer}", *overrides])
     trainer = make_host_train(cfg, obs_size, action_size, 1)
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
     step_fn = jax.jit(jax.vmap(trainer.train_step), donate_argnums=0)

@@ -113,8 +113,8 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
                       "final": float(np.nanmean(finals)) if finals.size else float("nan"),
                       "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
                       "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
-                      "wall_s": float(np.median([eval_times(r)[0][-1] for r in members
-                                                 if eval_times(r)[0].size] or [np.nan]))})
+                      "wall_s": float(np.median([e[-1] for e in (eval_times(r)[0] for r in members)
+                                                 if e.size] or [np.nan]))})
     for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
         target = next((r["final"] for r in table if r["env"] == row["env"] and r["algo"] == peer), None)
         members = groups[(row["env"], row["algo"])]
