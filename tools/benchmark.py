@@ -77,18 +77,17 @@ def bench_env_only(env_name: str, envs: int, steps: int, repeats: int) -> dict:
             "chunk_s": med, "env_steps_per_s": envs * steps / med}
 
 
-def bench_massive(env_name: str, envs: int, ensemble: int, updates: int, batch: int,
-                  iterations: int, repeats: int, buffer_size: int) -> dict:
-    """Ours: the jitted mjx train chunk (collect + insert + U updates per iteration)."""
+def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
+                  overrides: tuple[str, ...] = ()) -> dict:
+    """Ours: the jitted mjx train chunk (collect + insert + U updates per iteration), vmapped
+    over ``seeds``; ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...)."""
     from dea_mjx import buffer
     from dea_mjx.config import load_config
     from dea_mjx.runner import seed_keys
     from dea_mjx.train import make_mjx_train
     from envs import make_mjx
 
-    cfg = load_config([f"env={env_name}", f"parallel_envs={envs}", f"ensemble_size={ensemble}",
-                       f"updates_per_step={updates}", f"batch_size={batch}",
-                       f"buffer_size={buffer_size}", "progress=false"])
+    cfg = load_config([f"env={env_name}", f"parallel_envs={envs}", "progress=false", *overrides])
     env = make_mjx(env_name, envs)
     trainer = make_mjx_train(cfg, env, env)
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
@@ -106,9 +105,11 @@ def bench_massive(env_name: str, envs: int, ensemble: int, updates: int, batch: 
     first, times = timed(call, repeats)
     med = statistics.median(times)
     return {"kind": "dea", "mode": "massive", "env": env_name, "parallel_envs": envs,
-            "ensemble_size": ensemble, "updates_per_step": updates, "batch_size": batch,
-            "compile_s": first - med, "chunk_s": med, "env_steps_per_s": envs * iterations / med,
-            "updates_per_s": updates * iterations / med,
+            "ensemble_size": cfg.ensemble_size, "updates_per_step": cfg.updates_per_step,
+            "batch_size": cfg.batch_size, "seeds": cfg.seeds, "overrides": list(overrides),
+            "compile_s": first - med, "chunk_s": med,
+            "env_steps_per_s": envs * iterations / med,  # per seed
+            "updates_per_s": cfg.updates_per_step * iterations / med,  # per seed
             "replay_bytes": buffer.nbytes(jax.tree.map(lambda x: x[0], box["state"].replay)),
             "peak_device_bytes": peak_bytes()}
 
@@ -214,9 +215,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="CPU-sized: 2-8 envs, short chunks")
     parser.add_argument("--envs", default="ant,cheetah-run,humanoid-run")
-    parser.add_argument("--parallel", default="256,1024,4096")
+    parser.add_argument("--parallel", help="comma list of envs per seed (default 256,1024,4096; --quick 2,8)")
     parser.add_argument("--modes", default="massive,peer,faithful",
-                        help="comma list of: massive (ours + env_only), peer (Brax SAC), faithful")
+                        help="comma list of: massive (ours + env_only), peer (Brax SAC), faithful, "
+                             "preset (regime=massive as trained, --seeds vmapped seeds)")
+    parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
@@ -226,14 +229,18 @@ def main(argv=None) -> int:
         envs, parallel, iters, repeats, steps = ["cartpole-balance"], [2, 8], 20, 3, 10
         faithful = [(2, 1, 1), (10, 20, 1), (10, 20, 2)]
     else:
-        envs, parallel, iters, repeats, steps = args.envs.split(","), [int(p) for p in args.parallel.split(",")], 100, 5, 50
+        envs, parallel, iters, repeats, steps = args.envs.split(","), [256, 1024, 4096], 100, 5, 50
         faithful = [(2, 1, 1), (2, 1, 10), (10, 20, 1), (10, 20, 10)]
+    if args.parallel:
+        parallel = [int(p) for p in args.parallel.split(",")]
     modes = args.modes.split(",")
     for name in envs if "massive" in modes else []:
         for n in parallel:
             results.append(bench_env_only(name, n, iters, repeats))
             print(json.dumps(results[-1]), flush=True)
-            results.append(bench_massive(name, n, 10, 1, 256, iters, repeats, 100_000 if args.quick else 1_000_000))
+            results.append(bench_massive(name, n, iters, repeats, (
+                "ensemble_size=10", "updates_per_step=1", "batch_size=256",
+                f"buffer_size={100_000 if args.quick else 1_000_000}")))
             results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
             print(json.dumps(results[-1]), flush=True)
     for name in envs if "peer" in modes else []:
@@ -244,6 +251,12 @@ def main(argv=None) -> int:
                     and r.get("parallel_envs") == n]
             if ours:
                 results[-1]["dea_over_brax"] = ours[-1]["env_steps_per_s"] / results[-1]["env_steps_per_s"]
+    for name in envs if "preset" in modes else []:  # the massive preset as trained, 1..S seeds
+        for n in parallel:
+            for seeds in [int(x) for x in args.seeds.split(",")]:
+                results.append(bench_massive(name, n, max(iters // 4, 2), repeats,
+                                             ("regime=massive", f"seeds={seeds}")))
+                print(json.dumps(results[-1]), flush=True)
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)

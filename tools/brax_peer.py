@@ -5,7 +5,8 @@
 Trains ``brax.training.agents.sac`` (always 2 critics) with MuJoCo Playground's DMC SAC preset
 (``brax_sac_config``: 128 envs, batch 512, 8 updates per vector step, lr 1e-3, LayerNorm critic,
 obs normalisation) unless overridden, one seed after another (Brax does not vmap seeds), and
-writes ``seed_<i>/config.yaml`` + ``seed_<i>/metrics.jsonl`` with ``env_steps``,
+writes ``seed_<i>/config.yaml`` + ``seed_<i>/metrics.jsonl`` (+ ``summary.json`` once the seed
+is finished: a rerun skips finished seeds) with ``env_steps``,
 ``eval/return`` and ``time/elapsed`` (wall seconds since the seed's start, compilation included).
 """
 
@@ -59,7 +60,9 @@ def train_seed(task, cfg: dict, seed: int, out: Path) -> dict:
 
         brax_sac.train(environment=load_upstream(task), wrap_env_fn=wrapper.wrap_for_brax_training,
                        network_factory=factory, progress_fn=progress, seed=seed, **kwargs)
-    return {"seed": seed, "wall_s": time.perf_counter() - start}
+    done = {"seed": seed, "wall_s": time.perf_counter() - start}
+    (out / "summary.json").write_text(json.dumps(done) + "\n")
+    return done
 
 
 def main(argv=None) -> int:
@@ -85,7 +88,10 @@ def main(argv=None) -> int:
             cfg[key] = value
     cfg["max_replay_size"] = min(cfg["max_replay_size"], 1_000_000)  # as ours: 1M rows per seed
     for i in range(args.seeds):
-        done = train_seed(task, cfg, args.seed + i, args.out / f"seed_{args.seed + i}")
+        seed_dir = args.out / f"seed_{args.seed + i}"
+        if (seed_dir / "summary.json").exists():  # finished by an earlier, interrupted call
+            continue
+        done = train_seed(task, cfg, args.seed + i, seed_dir)
         print(f"done brax-sac {task.name} seed {done['seed']} in {done['wall_s']:.0f} s", flush=True)
     return 0
 

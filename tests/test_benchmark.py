@@ -1,0 +1,32 @@
+"""``tools/benchmark.py --quick``: one row of each kind, and the JSON names who is who."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def load_benchmark():
+    spec = importlib.util.spec_from_file_location("benchmark", ROOT / "tools" / "benchmark.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
+    benchmark = load_benchmark()
+    out = tmp_path / "bench.json"
+    benchmark.main(["--quick", "--modes", "massive,peer", "--parallel", "2", "--out", str(out)])
+    report = json.loads(out.read_text())
+    assert report["device"]["platform"] == "cpu" and report["device"]["jax"]
+    rows = {r["kind"]: r for r in report["results"]}
+    assert set(rows) == {"env_only", "dea", "brax"}
+    for kind in ("env_only", "dea", "brax"):
+        assert rows[kind]["env"] == "cartpole-balance" and rows[kind]["parallel_envs"] == 2
+        assert rows[kind]["env_steps_per_s"] > 0
+    dea, brax = rows["dea"], rows["brax"]
+    assert dea["ensemble_size"] == 10 and brax["ensemble_size"] == 2
+    assert dea["compile_s"] > 0 and dea["updates_per_s"] > 0 and dea["replay_bytes"] > 0
+    assert dea["ours_over_env_only"] == dea["env_steps_per_s"] / rows["env_only"]["env_steps_per_s"]
+    assert brax["dea_over_brax"] == dea["env_steps_per_s"] / brax["env_steps_per_s"]
