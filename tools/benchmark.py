@@ -164,7 +164,8 @@ def shim_brax_replication() -> None:
     jax._dea_mjx_shim = True
 
 
-def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: int) -> dict:
+def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: int,
+                   min_replay: int = 8192) -> dict:
     """The peer: ``brax.training.agents.sac`` (2 critics) on the same task, envs, batch, U."""
     from brax.training.agents.sac import train as brax_sac
 
@@ -186,7 +187,7 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
         extra["wrap_env_fn"] = wrapper.wrap_for_brax_training
     brax_sac.train(environment=load_upstream(task), num_timesteps=steps, **extra,
                    episode_length=task.episode_length, num_envs=envs, num_eval_envs=16,
-                   batch_size=batch, grad_updates_per_step=updates, min_replay_size=8192,
+                   batch_size=batch, grad_updates_per_step=updates, min_replay_size=min_replay,
                    max_replay_size=1_000_000, num_evals=4, progress_fn=progress, seed=0)
     sps = [float(m["training/sps"]) for _, _, m in reports if "training/sps" in m]
     return {"kind": "brax", "mode": "massive", "env": env_name, "parallel_envs": envs,
@@ -245,7 +246,8 @@ def main(argv=None) -> int:
             print(json.dumps(results[-1]), flush=True)
     for name in envs if "peer" in modes else []:
         for n in parallel:
-            results.append(bench_brax_sac(name, n, 1, 256, 40 * n + 8192 if args.quick else 1_000_000))
+            prefill = 256 if args.quick else 8192
+            results.append(bench_brax_sac(name, n, 1, 256, 40 * n + prefill if args.quick else 1_000_000, prefill))
             print(json.dumps(results[-1]), flush=True)
             ours = [r for r in results if r["kind"] == "dea" and r.get("env") == name
                     and r.get("parallel_envs") == n]
