@@ -50,6 +50,14 @@ def load_upstream(task: Task):
     raise ValueError(f"env {task.name!r} has no mjx implementation")
 
 
+def _strongly_typed(tree):
+    """Upstream envs leave some leaves weakly typed after reset but not after step
+    (Playground's ``data.time``) or the other way round (Brax's ``done``); a state from
+    ``reset`` would then make every jitted program that takes it compile twice, once per
+    type (a 1.5-minute compile per program on a GPU). Strong types on both sides."""
+    return jax.tree.map(lambda x: jax.lax.convert_element_type(x, x.dtype), tree)
+
+
 class MjxVecEnv:
     """``num_envs`` copies of one MJX task, stepped together with ``vmap``."""
 
@@ -64,8 +72,7 @@ class MjxVecEnv:
         self.action_size = task.action_size
 
     def _reset_all(self, keys: jax.Array):
-        inner = jax.vmap(self.env.reset)(keys)
-        return inner
+        return _strongly_typed(jax.vmap(self.env.reset)(keys))
 
     def reset(self, key: jax.Array) -> tuple[MjxState, jax.Array]:
         k_envs, k_next = jax.random.split(key)
@@ -116,7 +123,7 @@ class MjxVecEnv:
             pick = lambda f, o: jnp.where(finished.reshape((-1,) + (1,) * (o.ndim - 1)), f, o)
             return jax.tree.map(pick, fresh, inner)
 
-        inner = jax.lax.cond(jnp.any(finished), with_reset, lambda inner: inner, inner)
+        inner = _strongly_typed(jax.lax.cond(jnp.any(finished), with_reset, lambda inner: inner, inner))
         new_state = MjxState(
             inner=inner,
             key=jnp.where(finished[:, None], keys, state.key),

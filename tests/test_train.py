@@ -50,6 +50,25 @@ def test_train_chunk_traces_once_for_every_chunk_length(tmp_path):
     assert int(state.replay.size[0]) == 18
 
 
+def avals(tree):
+    return [(jax.tree_util.keystr(path), x.shape, x.dtype, x.weak_type)
+            for path, x in jax.tree_util.tree_leaves_with_path(tree)]
+
+
+@pytest.mark.parametrize("env_name", ["cartpole-balance", "cheetah-run", "ant"])
+def test_fresh_state_has_the_types_of_a_trained_one(tmp_path, env_name):
+    # A leaf weakly typed after reset but not after a step makes every program that takes a
+    # fresh state compile twice (seen: Playground's data.time; a 1.5-min compile on a GPU).
+    cfg = tiny(tmp_path, f"env={env_name}", "buffer_size=64")
+    task = get_task(cfg.env)
+    env = MjxVecEnv(task, 2, episode_length=40)
+    trainer = make_mjx_train(cfg, env, env)
+    fresh = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    warmed = jax.eval_shape(trainer.warmup_chunk, fresh, jnp.int32(1))[0]
+    trained = jax.eval_shape(trainer.train_chunk, warmed, jnp.int32(1))[0]
+    assert avals(fresh) == avals(warmed) == avals(trained)
+
+
 def test_same_seed_gives_identical_metrics_and_seed_i_equals_single_seed_run(tmp_path):
     a = train(tiny(tmp_path / "a", "seed=4"))
     b = train(tiny(tmp_path / "b", "seed=4"))
