@@ -29,7 +29,8 @@ for task in "$@"; do
     if [ "$algo" = brax-sac ]; then  # the peer's own Playground preset, at our envs per seed
       timeout "$(left)" python3 tools/brax_peer.py --env "$task" --seeds "$seeds" --steps "$steps" \
         ${peer_envs:+--num-envs $peer_envs} --num-evals $((evals + 1)) --out "$dir" 2>&1 \
-        | grep -E "^done|rror" && touch "$dir/done"
+        | grep -E "^done|rror"
+      [ "${PIPESTATUS[0]}" = 0 ] && touch "$dir/done"  # every seed finished
       continue
     fi
     resume=false; [ -d "$dir/checkpoints" ] && resume=true
