@@ -1,6 +1,8 @@
 """Shared test setup: CPU only, and small helpers."""
 
+import importlib.util
 import os
+from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
@@ -20,6 +22,15 @@ def random_batch(key, batch_size=32, obs_size=5, action_size=2, terminal_rate=0.
         next_obs=jax.random.normal(k[3], (batch_size, obs_size)),
         terminated=(jax.random.uniform(k[4], (batch_size,)) < terminal_rate).astype(jnp.float32),
     )
+
+
+def load_tool(name: str):
+    """``tools/<name>.py`` as a module (tools/ is scripts, not a package)."""
+    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture

@@ -1,21 +1,12 @@
 """``tools/benchmark.py --quick``: one row of each kind, and the JSON names who is who."""
 
-import importlib.util
 import json
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def load_benchmark():
-    spec = importlib.util.spec_from_file_location("benchmark", ROOT / "tools" / "benchmark.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from conftest import load_tool
 
 
 def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
-    benchmark = load_benchmark()
+    benchmark = load_tool("benchmark")
     out = tmp_path / "bench.json"
     benchmark.main(["--quick", "--modes", "massive,peer", "--parallel", "2", "--out", str(out)])
     report = json.loads(out.read_text())

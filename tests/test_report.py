@@ -1,21 +1,17 @@
 """tools/report.py on hand-made runs: IQM, AULC, variants kept apart, time to the peer's final."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from conftest import load_tool
 
 
 @pytest.fixture(scope="module")
 def report():
-    spec = importlib.util.spec_from_file_location("report", ROOT / "tools" / "report.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("report")
 
 
 def write_run(path: Path, cfg: dict, rows: list[dict]) -> None:
