@@ -1,9 +1,18 @@
 """The run schema: one frozen dataclass, parsed once at the edge, validated, never mutated.
 
-Sources, later ones winning: the defaults below < ``configs/env/<env>.yaml`` <
-``configs/regime/<regime>.yaml`` < ``configs/algo/<algo>.yaml`` < ``key=value`` overrides.
-OmegaConf merges them (it type-checks each value against the dataclass and reads YAML);
-we turn its errors, and our own range checks, into one-line :class:`ConfigError` messages.
+Sources, later ones winning: the defaults below < ``configs/regime/<regime>.yaml`` <
+``configs/algo/<algo>.yaml`` < ``key=value`` overrides. OmegaConf merges them (it
+type-checks each value against the dataclass and reads YAML); we turn its errors, and our
+own range checks, into one-line :class:`ConfigError` messages. Each key's one-line meaning
+lives beside it (``key(default, "meaning")``): ``--help`` and the README table read it here.
+
+Two rules fill in what a command leaves out:
+
+* **scale**: an mjx task asked for with ``parallel_envs`` ≥ ``MASSIVE_ENVS`` and no
+  ``regime`` takes the massive preset's learning settings (``regime=massive``), so
+  ``python -m dea_mjx.run env=ant parallel_envs=1024`` is a real run, not the CPU demo;
+* **resume**: ``resume=true out_dir=RUN`` starts from ``RUN/config.yaml``; on the command
+  line only ``RESUMABLE`` keys may change (a longer ``total_steps``, cadences, progress).
 """
 
 from __future__ import annotations
@@ -20,68 +29,71 @@ from omegaconf.errors import OmegaConfBaseException
 from dea_mjx.aggregation import RULES
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+MASSIVE_ENVS = 128  # Playground's SAC preset runs 128 envs; fewer is a CPU-sized run
 
 
 class ConfigError(ValueError):
     """Bad user input: the message names the bad value and what is allowed."""
 
 
+def key(default, meaning: str):
+    """A schema field with its one-line meaning (shown by ``--help``)."""
+    return dataclasses.field(default=default, metadata={"help": meaning})
+
+
 @dataclass(frozen=True)
 class Config:
     # What to train.
-    env: str = "cartpole-balance"
-    backend: str = ""  # "" = the task's default backend ("mjx" where it exists)
-    algo: str = "dea"  # dea | redq | sac: the aggregation rule (paper Table 1)
-    regime: str = ""  # "" | interactive | sample_efficient | massive (configs/regime/)
+    env: str = key("cartpole-balance", "task name (python -m envs lists them)")
+    backend: str = key("", "mjx | host; empty = the task's own default")
+    algo: str = key("dea", "aggregation rule: dea | redq | sac (paper Table 1)")
+    regime: str = key("", "preset: interactive | sample_efficient | massive (configs/regime/)")
     # Scale.
-    parallel_envs: int = 2  # envs per seed
-    seeds: int = 1  # independent seeds trained together (vmapped)
-    seed: int = 0  # seed i of a run uses seed + i
-    total_steps: int = 20_000  # env steps per seed
-    warmup_steps: int = 5_000  # uniform-random env steps per seed before learning
-    updates_per_step: int = 1  # gradient updates per vector env step (paper's UTD at 1 env)
-    batch_size: int = 256
-    buffer_size: int = 1_000_000  # transitions per seed
+    parallel_envs: int = key(2, "envs per seed (mjx: one batched program; host: CPU MuJoCo envs)")
+    seeds: int = key(1, "independent seeds trained together (vmapped)")
+    seed: int = key(0, "seed i of the run uses seed + i")
+    total_steps: int = key(20_000, "env steps per seed")
+    warmup_steps: int = key(5_000, "uniform-random env steps per seed before learning")
+    updates_per_step: int = key(1, "gradient updates per vector env step (the paper's UTD at 1 env)")
+    batch_size: int = key(256, "minibatch size of each gradient update")
+    buffer_size: int = key(1_000_000, "replay rows per seed")
     # The learner (see dea_mjx/learner.py).
-    ensemble_size: int = 2
-    hidden_sizes: tuple[int, ...] = (256, 256)
-    critic_layer_norm: bool = False
-    gamma: float = 0.99
-    tau: float = 0.005
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    alpha_lr: float = 3e-4
-    kappa_lr: float = 3e-4
-    alpha_init: float = 1.0
-    target_entropy: float | None = None  # None = −|A|
-    kappa_bar_init: float = -0.8
-    kappa_init: float = 0.0
-    learn_kappa: bool = True
-    kappa_critics: str = "updated"  # updated | pre_update (see learner docstring)
-    policy_delay: int = 1
-    redq_subset_size: int = 2
-    normalize_obs: bool = False
-    reward_scale: float = 1.0  # rewards are multiplied by this before they enter the replay
+    ensemble_size: int = key(2, "N, critics in the ensemble (>= 2)")
+    hidden_sizes: tuple[int, ...] = key((256, 256), "MLP widths of actor and critics")
+    critic_layer_norm: bool = key(False, "LayerNorm after each critic hidden layer")
+    gamma: float = key(0.99, "discount")
+    tau: float = key(0.005, "Polyak rate of the target critics")
+    actor_lr: float = key(3e-4, "Adam step size of the actor")
+    critic_lr: float = key(3e-4, "Adam step size of the critics")
+    alpha_lr: float = key(3e-4, "Adam step size of log alpha")
+    kappa_lr: float = key(3e-4, "Adam step size of rho-bar and rho (kappa = tanh rho)")
+    alpha_init: float = key(1.0, "initial entropy weight alpha")
+    target_entropy: float | None = key(None, "H_target of the alpha step; null = -|A|")
+    kappa_bar_init: float = key(-0.8, "DEA: initial kappa-bar (critic target), in (-1, 1)")
+    kappa_init: float = key(0.0, "DEA: initial kappa (actor reference), in (-1, 1)")
+    learn_kappa: bool = key(True, "DEA: learn kappa-bar and kappa (false = fixed aggregation)")
+    kappa_critics: str = key("updated", "DEA: kappa steps see the critics updated | pre_update")
+    policy_delay: int = key(1, "actor and alpha step every k-th update (1 = Algorithm 1)")
+    redq_subset_size: int = key(2, "REDQ: target critics in the random subset")
+    normalize_obs: bool = key(False, "running mean/std observation normalisation")
+    reward_scale: float = key(1.0, "rewards are multiplied by this before they enter the replay")
     # Task overrides (0 = the task's own).
-    episode_length: int = 0
-    action_repeat: int = 0
+    episode_length: int = key(0, "agent steps per episode; 0 = the task's")
+    action_repeat: int = key(0, "physics steps per agent step; 0 = the task's")
     # Evaluation, logging, outputs.
-    eval_every: int = 10_000  # env steps per seed; 0 = only at the end
-    eval_episodes: int = 5
-    log_every: int = 2_000  # env steps per seed between log points
-    out_dir: str = ""  # "" = runs/<env>-<algo>-<time>
-    progress: bool = True
+    eval_every: int = key(10_000, "env steps per seed between deterministic evaluations; 0 = at the end")
+    eval_episodes: int = key(5, "episodes per seed and evaluation")
+    log_every: int = key(2_000, "env steps per seed between log points")
+    out_dir: str = key("", "output folder; empty = runs/<env>-<algo>-<time>")
+    progress: bool = key(True, "progress bar on a terminal, progress lines otherwise")
+    compile_cache: str = key("on", "persistent compilation cache: on | off | a folder")
     # Reliability.
-    checkpoint_every: int = 0  # env steps per seed; 0 = only at the end
-    keep: int = 2
-    resume: bool = False
+    checkpoint_every: int = key(0, "env steps per seed between checkpoints; 0 = at the end")
+    keep: int = key(2, "newest checkpoints kept")
+    resume: bool = key(False, "continue the run in out_dir from its newest checkpoint")
     # Devices (strategy "seeds" shards the seed axis over devices).
-    devices: int = 0  # 0 = all local devices
-    device_strategy: str = "seeds"
-
-    @property
-    def rule(self) -> str:
-        return self.algo
+    devices: int = key(0, "devices used; 0 = every local GPU (one on CPU)")
+    device_strategy: str = key("seeds", "seeds (split seeds over devices) | data (split envs, replay, batch)")
 
     @property
     def vector_steps(self) -> int:
@@ -90,7 +102,7 @@ class Config:
 
     @property
     def warmup_vector_steps(self) -> int:
-        return -(-self.warmup_steps // self.parallel_envs)
+        return min(-(-self.warmup_steps // self.parallel_envs), self.vector_steps)
 
     @property
     def replay_ratio(self) -> float:
@@ -102,12 +114,21 @@ class Config:
 
 
 KEYS = tuple(f.name for f in fields(Config))
-ALGOS = RULES
 REGIMES = ("interactive", "sample_efficient", "massive")
+# What a resume may change: how far the run goes and how it reports, not what it computes.
+RESUMABLE = ("total_steps", "eval_every", "log_every", "checkpoint_every", "keep", "progress",
+             "compile_cache", "resume", "out_dir")
+EXAMPLES = {int: "batch_size=256", float: "tau=0.005", bool: "learn_kappa=false",
+            str: "algo=sac", tuple: "hidden_sizes=[256,256]"}
 
 
 def _one_line(err: Exception) -> str:
     return str(err).strip().splitlines()[0]
+
+
+def _field_type(name: str) -> type:
+    default = next(f.default for f in fields(Config) if f.name == name)
+    return type(default) if default is not None else float
 
 
 def _parse_overrides(args: list[str]) -> dict:
@@ -115,22 +136,22 @@ def _parse_overrides(args: list[str]) -> dict:
     for arg in args:
         if "=" not in arg:
             raise ConfigError(f"bad argument {arg!r}: expected key=value (see --help for keys)")
-        key, value = arg.split("=", 1)
-        key = key.lstrip("+").strip()
-        if key not in KEYS:
-            hint = difflib.get_close_matches(key, KEYS, n=1)
+        name, value = arg.split("=", 1)
+        name = name.lstrip("+").strip()
+        if name not in KEYS:
+            hint = difflib.get_close_matches(name, KEYS, n=1)
             extra = f"; did you mean {hint[0]!r}?" if hint else "; see --help for the keys"
-            raise ConfigError(f"unknown key {key!r}{extra}")
-        out[key] = OmegaConf.from_dotlist([f"v={value}"])["v"] if value != "" else ""
+            raise ConfigError(f"unknown key {name!r}{extra}")
+        if name in out:
+            raise ConfigError(f"key {name!r} given twice ({name}={out[name]} and {arg}); give it once")
+        out[name] = OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"] if value != "" else ""
     return out
 
 
-def _load_preset(kind: str, name: str, choices: tuple[str, ...] | list[str]) -> dict:
+def _load_preset(kind: str, name: str, choices: tuple[str, ...]) -> dict:
     if name not in choices:
         raise ConfigError(f"unknown {kind} {name!r}; choose one of: {', '.join(choices)}")
     path = CONFIG_DIR / kind / f"{name}.yaml"
-    if not path.exists():
-        return {}
     data = OmegaConf.to_container(OmegaConf.load(path)) or {}
     unknown = set(data) - set(KEYS)
     if unknown:
@@ -138,25 +159,65 @@ def _load_preset(kind: str, name: str, choices: tuple[str, ...] | list[str]) -> 
     return data
 
 
+def saved_config(out_dir: str) -> dict:
+    """The resolved config a run wrote (``out_dir/config.yaml``), without its derived values."""
+    path = Path(out_dir) / "config.yaml"
+    if not out_dir or not path.is_file():
+        where = f"{out_dir}" if out_dir else "out_dir"
+        raise ConfigError(f"resume=true but {where} has no checkpoint to resume from"
+                          if out_dir else "resume=true needs the out_dir of the run to continue")
+    saved = OmegaConf.to_container(OmegaConf.load(path)) or {}
+    return {k: v for k, v in saved.items() if k in KEYS}
+
+
+def _resume_base(overrides: dict) -> dict:
+    """``RUN/config.yaml`` with the command line's resumable keys on top; any other key that
+    differs from the saved run is refused in one line (it would change what the run computes)."""
+    saved = saved_config(str(overrides.get("out_dir", "")))
+    norm = lambda v: list(v) if isinstance(v, (list, tuple)) else v  # noqa: E731
+    changed = [k for k, v in overrides.items()
+               if k not in RESUMABLE and norm(v) != norm(saved.get(k))]
+    if changed:
+        diffs = ", ".join(f"{k}: {norm(saved.get(k))} -> {norm(overrides[k])}" for k in changed)
+        raise ConfigError(f"resume=true cannot change {diffs} (a resume may change only "
+                          f"{', '.join(RESUMABLE[:-2])}); start a new out_dir instead")
+    return {**saved, **overrides}  # saved values win over the presets they came from
+
+
+def _scale_regime(overrides: dict) -> str:
+    """The regime a command asks for, by the scale rule when it names none (module docstring)."""
+    if "regime" in overrides or int(overrides.get("parallel_envs", 0) or 0) < MASSIVE_ENVS:
+        return str(overrides.get("regime", ""))
+    from envs import TaskError, get_task, resolve_backend
+
+    try:
+        backend = resolve_backend(get_task(str(overrides.get("env", Config.env))),
+                                  str(overrides.get("backend", "")))
+    except TaskError:
+        return ""  # validate() names the bad env or backend
+    return "massive" if backend == "mjx" else ""
+
+
 def load_config(args: list[str] | None = None, base: dict | None = None) -> Config:
     """Parses ``key=value`` arguments (and an optional dict of values) into a checked Config."""
-    from envs import TASKS
-
     overrides = {**(base or {}), **_parse_overrides(list(args or []))}
-    env = overrides.get("env", Config.env)
+    if overrides.get("resume") is True:
+        overrides = _resume_base(overrides)
+    regime = _scale_regime(overrides)
+    overrides["regime"] = regime
     algo = overrides.get("algo", Config.algo)
-    regime = overrides.get("regime", Config.regime)
     layers = [OmegaConf.structured(Config)]
     try:
-        layers.append(_load_preset("env", str(env), list(TASKS)))
         if regime:
             layers.append(_load_preset("regime", str(regime), REGIMES))
-        layers.append(_load_preset("algo", str(algo), ALGOS))
-        for key, value in overrides.items():  # checked one by one, to name the bad key
+        layers.append(_load_preset("algo", str(algo), RULES))
+        for name, value in overrides.items():  # checked one by one, to name the bad key
             try:
-                OmegaConf.merge(layers[0], {key: value})
+                OmegaConf.merge(layers[0], {name: value})
             except OmegaConfBaseException as err:
-                raise ConfigError(f"bad value for {key}: {_one_line(err)}") from None
+                example = EXAMPLES.get(_field_type(name), "")
+                raise ConfigError(f"bad value for {name}: {_one_line(err)}"
+                                  + (f" (for example {example})" if example else "")) from None
         merged = OmegaConf.merge(*layers, overrides)
         cfg = Config(**{k: (tuple(v) if k == "hidden_sizes" else v)
                         for k, v in OmegaConf.to_container(merged).items()})
@@ -172,22 +233,23 @@ def _require(cond: bool, msg: str) -> None:
 
 
 def validate(cfg: Config) -> None:
-    """Range and consistency checks; each failure names the value and what is allowed."""
+    """Range and consistency checks; each failure names the value and what is allowed.
+    The one place these rules live: the learner and trainer trust a validated Config."""
     from envs import TaskError, get_task, resolve_backend
 
     try:
         resolve_backend(get_task(cfg.env), cfg.backend)
     except TaskError as err:
         raise ConfigError(str(err)) from None
-    _require(cfg.algo in ALGOS, f"unknown algo {cfg.algo!r}; choose one of: {', '.join(ALGOS)}")
-    for key in ("parallel_envs", "seeds", "total_steps", "updates_per_step", "batch_size",
-                "buffer_size", "eval_episodes", "log_every", "keep", "policy_delay"):
-        value = getattr(cfg, key)
-        _require(value > 0, f"{key} must be a positive integer, got {value}")
-    for key in ("warmup_steps", "eval_every", "checkpoint_every", "episode_length",
-                "action_repeat", "devices"):
-        value = getattr(cfg, key)
-        _require(value >= 0, f"{key} must be >= 0, got {value}")
+    _require(cfg.algo in RULES, f"unknown algo {cfg.algo!r}; choose one of: {', '.join(RULES)}")
+    for name in ("parallel_envs", "seeds", "total_steps", "updates_per_step", "batch_size",
+                 "buffer_size", "eval_episodes", "log_every", "keep", "policy_delay"):
+        value = getattr(cfg, name)
+        _require(value > 0, f"{name} must be a positive integer, got {value}")
+    for name in ("warmup_steps", "eval_every", "checkpoint_every", "episode_length",
+                 "action_repeat", "devices"):
+        value = getattr(cfg, name)
+        _require(value >= 0, f"{name} must be >= 0, got {value}")
     _require(cfg.ensemble_size >= 2, f"ensemble_size must be >= 2, got {cfg.ensemble_size}")
     _require(cfg.batch_size <= cfg.buffer_size,
              f"batch_size={cfg.batch_size} is larger than buffer_size={cfg.buffer_size}")
@@ -195,35 +257,39 @@ def validate(cfg: Config) -> None:
              f"buffer_size={cfg.buffer_size} must hold one vector step of parallel_envs={cfg.parallel_envs}")
     _require(cfg.algo != "redq" or 1 <= cfg.redq_subset_size <= cfg.ensemble_size,
              f"redq_subset_size must be in [1, ensemble_size={cfg.ensemble_size}], got {cfg.redq_subset_size}")
-    for key in ("kappa_bar_init", "kappa_init"):
-        value = getattr(cfg, key)
-        _require(-1.0 < value < 1.0, f"{key} must lie in (-1, 1) (κ = tanh ρ), got {value}")
+    for name in ("kappa_bar_init", "kappa_init"):
+        value = getattr(cfg, name)
+        _require(-1.0 < value < 1.0, f"{name} must lie in (-1, 1) (κ = tanh ρ), got {value}")
     _require(0.0 <= cfg.gamma < 1.0, f"gamma must lie in [0, 1), got {cfg.gamma}")
     _require(0.0 < cfg.tau <= 1.0, f"tau must lie in (0, 1], got {cfg.tau}")
     _require(math.isfinite(cfg.reward_scale) and cfg.reward_scale > 0,
              f"reward_scale must be a finite number > 0, got {cfg.reward_scale}")
     _require(cfg.alpha_init > 0, f"alpha_init must be > 0, got {cfg.alpha_init}")
-    for key in ("actor_lr", "critic_lr", "alpha_lr", "kappa_lr"):
-        value = getattr(cfg, key)
-        _require(value >= 0, f"{key} must be >= 0, got {value}")
+    for name in ("actor_lr", "critic_lr", "alpha_lr", "kappa_lr"):
+        value = getattr(cfg, name)
+        _require(value >= 0, f"{name} must be >= 0, got {value}")
     _require(cfg.kappa_critics in ("updated", "pre_update"),
              f"kappa_critics must be 'updated' or 'pre_update', got {cfg.kappa_critics!r}")
     _require(len(cfg.hidden_sizes) > 0 and all(h > 0 for h in cfg.hidden_sizes),
-             f"hidden_sizes must be a non-empty list of positive widths, got {list(cfg.hidden_sizes)}")
+             f"hidden_sizes must be a non-empty list of positive widths, got {list(cfg.hidden_sizes)} "
+             f"(for example hidden_sizes=[256,256])")
     _require(cfg.device_strategy in ("seeds", "data"),
              f"device_strategy must be 'seeds' or 'data', got {cfg.device_strategy!r}")
+    _require(bool(cfg.compile_cache), "compile_cache must be on, off or a folder, got ''")
 
 
 def help_text() -> str:
     from envs import TASKS
 
-    lines = ["usage: python -m dea_mjx.run [key=value ...]", "", "keys (default):"]
+    lines = ["usage: python -m dea_mjx.run [key=value ...]", "", "keys (default: meaning):"]
     for f in fields(Config):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        lines.append(f"  {f.name:<20} {default!r}")
+        default = list(f.default) if isinstance(f.default, tuple) else f.default
+        lines.append(f"  {f.name:<18} {str(default):<18} {f.metadata['help']}")
     lines += ["", "presets:",
-              f"  algo=    {', '.join(ALGOS)}",
+              f"  algo=    {', '.join(RULES)}",
               f"  regime=  {', '.join(REGIMES)}",
               f"  env=     {', '.join(TASKS)}",
-              "", "python -m envs prints the task table (backends, sizes, sources)."]
+              "", f"an mjx task with parallel_envs >= {MASSIVE_ENVS} and no regime takes regime=massive;",
+              "resume=true out_dir=RUN continues RUN (only " + ", ".join(RESUMABLE[:-2]) + " may change).",
+              "python -m envs prints the task table (backends, sizes, sources)."]
     return "\n".join(lines)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -21,7 +22,13 @@ def to_json_value(value):
 
 
 class MetricsLogger:
-    def __init__(self, out_dir: Path, total_steps: int, seeds: int, progress: bool, append: bool = False):
+    """``metrics.jsonl`` + TensorBoard, and what a person watching sees: a progress bar on a
+    terminal; elsewhere (a log file, a pipe) one line per log point with steps, rate, ETA and
+    the last evaluation, and a line on what is going on when nothing printed for ``quiet_s``
+    (compiling takes minutes on a GPU)."""
+
+    def __init__(self, out_dir: Path, total_steps: int, seeds: int, progress: bool,
+                 append: bool = False, quiet_s: float = 20.0):
         self.path = Path(out_dir) / "metrics.jsonl"
         self.seeds = seeds
         self.total_steps = total_steps
@@ -35,6 +42,8 @@ class MetricsLogger:
             pass
         self._progress = None
         self._start = time.time()
+        self._first_step = None  # (time, env_steps) of the first log point: the ETA's base
+        self._last_eval = "-"
         if progress and sys.stderr.isatty():
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -46,6 +55,24 @@ class MetricsLogger:
             )
             self._progress.start()
             self._task = self._progress.add_task("training", total=total_steps, sps="-", ret="-")
+        self._lines = progress and self._progress is None  # a log file or a pipe
+        self._heartbeat = _Heartbeat(self.say, quiet_s) if self._lines else None
+
+    def say(self, line: str) -> None:
+        """A line for the person running this (stderr, above any progress bar)."""
+        if self._progress is not None:
+            self._progress.console.print(line, markup=False, highlight=False)
+        else:
+            print(line, file=sys.stderr, flush=True)
+        if self._heartbeat is not None:
+            self._heartbeat.touch()
+
+    def status(self, what: str) -> None:
+        """What the run is doing now, said by the heartbeat when it takes long."""
+        if self._heartbeat is not None:
+            self._heartbeat.what = what
+        if self._progress is not None:
+            self._progress.update(self._task, description=what.split(" (")[0])
 
     def log(self, record: dict) -> None:
         if self.seeds == 1:  # one seed: plain scalars, not one-element lists
@@ -55,27 +82,72 @@ class MetricsLogger:
         self._file.flush()
         step = int(record["env_steps"])
         if self._tb is not None:
-            for key, value in record.items():
+            for name, value in record.items():
                 values = value if isinstance(value, list) else [value]
                 finite = [v for v in values if isinstance(v, (int, float)) and v is not None]
-                if key != "env_steps" and finite:
-                    self._tb.add_scalar(key, float(np.mean(finite)), step)
+                if name != "env_steps" and finite:
+                    self._tb.add_scalar(name, float(np.mean(finite)), step)
         ret = record.get("eval/return")
-        ret_text = "-" if ret is None else f"{np.mean(ret):.1f}"
+        if ret is not None:
+            values = [v for v in (ret if isinstance(ret, list) else [ret]) if v is not None]
+            self._last_eval = f"{np.mean(values):.1f}" if values else "-"
         sps = f"{record.get('time/sps', 0):,.0f}"
         if self._progress is not None:
-            self._progress.update(self._task, completed=step, sps=sps, ret=ret_text)
-        else:
-            elapsed = time.time() - self._start
-            print(f"[{elapsed:7.1f}s] env_steps={step:,} sps={sps} eval/return={ret_text}",
-                  flush=True)
+            self._progress.update(self._task, completed=step, sps=sps, ret=self._last_eval)
+        elif self._lines:
+            self.say(self.progress_line(step, record.get("time/sps", 0.0)))
+
+    def progress_line(self, step: int, sps: float) -> str:
+        """``[elapsed] steps/total (pct) sps ETA eval`` — the ETA from the rate since the first
+        log point, so compilation does not inflate it."""
+        now = time.time()
+        if self._first_step is None:
+            self._first_step = (now, step)
+        t_first, s_first = self._first_step
+        rate = (step - s_first) / (now - t_first) if step > s_first and now > t_first else sps
+        left = max(self.total_steps - step, 0)
+        eta = _clock(left / rate) if rate > 0 else "?"
+        pct = 100.0 * step / max(self.total_steps, 1)
+        return (f"[{_clock(now - self._start)}] {step:,}/{self.total_steps:,} ({pct:.0f}%) "
+                f"{sps:,.0f} sps ETA {eta} eval {self._last_eval}")
 
     def close(self) -> None:
+        if self._heartbeat is not None:
+            self._heartbeat.stop()
         if self._progress is not None:
             self._progress.stop()
         if self._tb is not None:
             self._tb.close()
         self._file.close()
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(max(seconds, 0))
+    h, rem = divmod(seconds, 3600)
+    return f"{h}:{rem // 60:02d}:{rem % 60:02d}" if h else f"{rem // 60}:{rem % 60:02d}"
+
+
+class _Heartbeat:
+    """Says ``still <what> (N s)`` when nothing was said for ``quiet_s`` seconds."""
+
+    def __init__(self, say, quiet_s: float):
+        self.what, self._say, self._quiet = "starting", say, quiet_s
+        self._last = self._began = time.time()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def touch(self) -> None:
+        self._last = time.time()
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0):
+            if time.time() - self._last >= self._quiet:
+                self._say(f"[{_clock(time.time() - self._began)}] still {self.what} ...")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
 
 
 def read_metrics(path) -> list[dict]:

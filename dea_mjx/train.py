@@ -6,8 +6,10 @@ mjx path (``make_mjx_train``): one *iteration* is
     obs ─π─▶ action ─env.step─▶ Batch row (obs, action, reward, next_obs before reset, terminated)
     buffer.add ▶ buffer.sample [U·B] → [U, B] ▶ lax.scan(update) over U ▶ metrics (means)
 
-and ``train_chunk`` loops over K iterations (a ``fori_loop`` with a traced K, so every chunk
-length shares one compiled program); nothing leaves the device inside it. The host loop
+and ``chunk`` loops over K iterations (a ``fori_loop`` with a traced K and a traced warm-up /
+learning switch, so warm-up and learning chunks of every length share one compiled program);
+nothing leaves the device inside it. Iteration i's key is ``fold_in(key, i)``: a run's result
+does not depend on how it is cut into chunks. The host loop
 (``dea_mjx/runner.py``) only logs, evaluates and checkpoints.
 
 host path (``make_host_train``): CPU MuJoCo envs step on the host; one jitted call per env
@@ -46,7 +48,7 @@ class TrainState:
 
 def learner_spec(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> LearnerSpec:
     return LearnerSpec(
-        obs_size=obs_size, action_size=action_size, rule=cfg.rule,
+        obs_size=obs_size, action_size=action_size, rule=cfg.algo,
         ensemble_size=cfg.ensemble_size, hidden=tuple(cfg.hidden_sizes),
         critic_layer_norm=cfg.critic_layer_norm, gamma=cfg.gamma, tau=cfg.tau,
         actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr, alpha_lr=cfg.alpha_lr,
@@ -65,11 +67,9 @@ def _example_row(obs_size: int, action_size: int) -> Batch:
 
 
 class Core(NamedTuple):
-    """What both paths share: the learner, observation statistics and the update block."""
+    """What both paths share: the state, observation statistics and the update block."""
 
-    learner: Any
     init_state: Any  # (key, env, obs) -> TrainState
-    normalize: Any  # (stats, obs) -> obs
     learn: Any  # (TrainState, key) -> (TrainState, metrics): U updates on replay samples
     policy: Any  # (TrainState, obs, key) -> action
     greedy: Any  # (learner params, stats, obs) -> action
@@ -115,7 +115,7 @@ def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | Non
     def greedy(actor_params, stats, obs):
         return deterministic_action(learner.actor, actor_params, normalize(stats, obs))
 
-    return Core(learner, init_state, normalize, learn, policy, greedy)
+    return Core(init_state, learn, policy, greedy)
 
 
 def _record(state: TrainState, obs, action, step, reward_scale: float, axis_name=None) -> TrainState:
@@ -138,10 +138,8 @@ def _episode_metrics(returns_before, step) -> dict:
 
 
 class MjxTrain(NamedTuple):
-    core: Core
     init: Any  # key -> TrainState
-    warmup_chunk: Any  # (TrainState, iterations) -> (TrainState, metrics); iterations may be traced
-    train_chunk: Any  # (TrainState, iterations) -> (TrainState, metrics)
+    chunk: Any  # (TrainState, iterations, learning) -> (TrainState, metrics); both may be traced
     evaluate: Any  # (TrainState, key) -> mean deterministic episode return
 
 
@@ -165,34 +163,50 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
         state = core.init_state(k_state, env_state, obs)
         return state.replace(key=per_device(state.key))
 
-    def collect(state: TrainState, key, random: bool):
-        if random:
-            action = jax.random.uniform(key, (env.num_envs, env.action_size), minval=-1.0, maxval=1.0)
-        else:
-            action = core.policy(state, state.obs, key)
+    def random_action(state, key):
+        return jax.random.uniform(key, (env.num_envs, env.action_size), minval=-1.0, maxval=1.0)
+
+    def policy_action(state, key):
+        return core.policy(state, state.obs, key)
+
+    def collect(state: TrainState, key, learning):
+        action = jax.lax.cond(learning, policy_action, random_action, state, key)
         returns_before = state.env.episode_return
         env_state, step = env.step(state.env, action)
         state = _record(state, state.obs, action, step, cfg.reward_scale, axis_name)
         return state.replace(env=env_state, obs=step.obs), _episode_metrics(returns_before, step)
 
-    def iteration(state, key, learning: bool):
-        k_act, k_learn = jax.random.split(key)
-        state, metrics = collect(state, k_act, random=not learning)
-        if learning:
-            state, learner_metrics = core.learn(state, k_learn)
-            metrics |= learner_metrics
-        return state, metrics
+    shapes = {}  # metric shapes depend on the config alone: trace each once (compile time)
 
-    def chunk(state: TrainState, iterations, learning: bool):
-        """``iterations`` may be traced: one compiled program serves every chunk length."""
-        key, k_chunk = jax.random.split(state.key)
-        state = state.replace(key=key)
-        shapes = jax.eval_shape(lambda s: iteration(s, k_chunk, learning)[1], state)
-        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, jnp.float32), shapes)
+    def shape_of(name, fn, *args):
+        if name not in shapes:
+            shapes[name] = jax.eval_shape(fn, *args)
+        return shapes[name]
+
+    def no_learning(state, key):
+        metrics = shape_of("learn", lambda s, k: core.learn(s, k)[1], state, key)
+        return state, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), metrics)
+
+    def iteration(state, index, learning):
+        """Vector step ``index`` of the run: its key depends on the index alone, so a run
+        ends in the same state however it is cut into chunks (resume, another log_every)."""
+        k_act, k_learn = jax.random.split(jax.random.fold_in(state.key, index))
+        state, metrics = collect(state, k_act, learning)
+        # `learning` is the same for every seed (an unbatched argument), so under vmap this
+        # stays a real branch: warm-up iterations skip the update instead of computing it.
+        state, learner_metrics = jax.lax.cond(learning, core.learn, no_learning, state, k_learn)
+        return state, metrics | learner_metrics
+
+    def chunk(state: TrainState, iterations, learning):
+        """``iterations`` and ``learning`` may be traced: one compiled program serves warm-up
+        and learning chunks of every length. A chunk never straddles the end of warm-up."""
+        first = state.env_steps // env.num_envs
+        metrics = shape_of("iteration", lambda s: iteration(s, first, learning)[1], state)
+        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, jnp.float32), metrics)
 
         def body(i, carry):
             state, sums = carry
-            state, metrics = iteration(state, jax.random.fold_in(k_chunk, i), learning)
+            state, metrics = iteration(state, first + i, learning)
             return state, jax.tree.map(lambda a, b: a + b, sums, metrics)
 
         state, sums = jax.lax.fori_loop(0, iterations, body, (state, zeros))
@@ -219,53 +233,48 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
                                            eval_env.episode_length)
         return jnp.mean(total)
 
-    return MjxTrain(
-        core=core, init=init,
-        warmup_chunk=lambda s, n: chunk(s, n, learning=False),
-        train_chunk=lambda s, n: chunk(s, n, learning=True),
-        evaluate=evaluate,
-    )
+    return MjxTrain(init=init, chunk=chunk, evaluate=evaluate)
 
 
 class HostTrain(NamedTuple):
-    core: Core
     init: Any  # key -> TrainState (without env state)
-    warmup_step: Any  # (TrainState, obs, action, step, next_obs) -> (TrainState, action, metrics)
-    train_step: Any  # same signature, with U updates
+    step: Any  # (TrainState, obs, action, step, next_obs, learning) -> (TrainState, action, metrics)
     greedy: Any  # (TrainState, obs) -> action
-    first_action: Any  # (TrainState, obs, learning) -> (TrainState, action), static learning
+    first_action: Any  # (TrainState, obs, learning) -> (TrainState, action)
 
 
 def make_host_train(cfg: Config, obs_size: int, action_size: int, num_envs: int) -> HostTrain:
-    """The host path for one seed: envs step outside; these run once per env step."""
+    """The host path for one seed: envs step outside; these run once per env step.
+    ``learning`` may be traced (one program for warm-up and learning steps)."""
     core = make_core(cfg, obs_size, action_size)
 
     def init(key):
         return core.init_state(key, None, jnp.zeros((num_envs, obs_size), jnp.float32))
 
-    def step_fn(learning: bool):
-        def fn(state: TrainState, obs, action, step, next_obs):
-            state = _record(state, obs, action, step, cfg.reward_scale)
-            key, k_act, k_learn = jax.random.split(state.key, 3)
-            state = state.replace(key=key)
-            metrics = {}
-            if learning:
-                state, metrics = core.learn(state, k_learn)
-                next_action = core.policy(state, next_obs, k_act)
-            else:
-                next_action = jax.random.uniform(k_act, (num_envs, action_size), minval=-1.0, maxval=1.0)
-            return state, next_action, metrics
+    def random_action(state, obs, key):
+        return jax.random.uniform(key, (num_envs, action_size), minval=-1.0, maxval=1.0)
 
-        return fn
+    def learn_and_act(state, next_obs, k_learn, k_act):
+        state, metrics = core.learn(state, k_learn)
+        return state, core.policy(state, next_obs, k_act), metrics
 
-    def first_action(state: TrainState, obs, learning: bool):
+    def store_and_act(state, next_obs, k_learn, k_act):
+        shapes = jax.eval_shape(core.learn, state, k_learn)[1]
+        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+        return state, random_action(state, next_obs, k_act), zeros
+
+    def step(state: TrainState, obs, action, env_step, next_obs, learning):
+        state = _record(state, obs, action, env_step, cfg.reward_scale)
+        key, k_act, k_learn = jax.random.split(state.key, 3)
+        return jax.lax.cond(learning, learn_and_act, store_and_act,
+                            state.replace(key=key), next_obs, k_learn, k_act)
+
+    def first_action(state: TrainState, obs, learning):
         key, k_act = jax.random.split(state.key)
-        if learning:
-            return state.replace(key=key), core.policy(state, obs, k_act)
-        return state.replace(key=key), jax.random.uniform(k_act, (num_envs, action_size), minval=-1.0, maxval=1.0)
+        action = jax.lax.cond(learning, core.policy, random_action, state, obs, k_act)
+        return state.replace(key=key), action
 
     def greedy(state: TrainState, obs):
         return core.greedy(state.learner.actor_params, state.obs_stats, obs)
 
-    return HostTrain(core=core, init=init, warmup_step=step_fn(False), train_step=step_fn(True),
-                     greedy=greedy, first_action=first_action)
+    return HostTrain(init=init, step=step, greedy=greedy, first_action=first_action)

@@ -5,7 +5,8 @@
     env = make_host("Hopper-v5", seeds=[0, 1, 2])       # CPU MuJoCo, numpy in/out
 """
 
-from envs.mjx import EnvStep, MjxVecEnv
+from envs.mjx import MjxVecEnv
+from envs.types import EnvStep
 from envs.tasks import BACKENDS, TASKS, Task, TaskError, get_task, resolve_backend, table
 
 __all__ = ["BACKENDS", "TASKS", "EnvStep", "MjxVecEnv", "Task", "TaskError", "get_task",

@@ -13,7 +13,7 @@ import pickle
 
 import numpy as np
 
-from envs.mjx import EnvStep
+from envs.types import EnvStep
 from envs.tasks import Task
 
 # dm_control picks a renderer at import; we never render, and CI has no display.

@@ -9,23 +9,14 @@ We keep the observation *before* the reset and separate ``terminated`` from ``tr
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import flax.struct
 import jax
 import jax.numpy as jnp
 
 from envs.tasks import Task
-
-
-class EnvStep(NamedTuple):
-    """What one vector step returns, leading axis E (envs)."""
-
-    obs: jax.Array  # [E, obs] observation to act on next (after auto-reset)
-    next_obs: jax.Array  # [E, obs] the true s' of this transition (before auto-reset)
-    reward: jax.Array  # [E]
-    terminated: jax.Array  # [E] bool: episode ended by the task (no bootstrap)
-    truncated: jax.Array  # [E] bool: episode cut by the time limit (bootstrap from next_obs)
+from envs.types import EnvStep
 
 
 @flax.struct.dataclass

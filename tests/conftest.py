@@ -24,6 +24,16 @@ def random_batch(key, batch_size=32, obs_size=5, action_size=2, terminal_rate=0.
     )
 
 
+def merged(*arg_lists) -> list[str]:
+    """``key=value`` lists joined, a later value replacing an earlier one (the CLI itself
+    refuses a key given twice)."""
+    out = {}
+    for args in arg_lists:
+        for arg in args:
+            out[arg.split("=", 1)[0]] = arg
+    return list(out.values())
+
+
 def load_tool(name: str):
     """``tools/<name>.py`` as a module (tools/ is scripts, not a package)."""
     path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
@@ -38,6 +48,8 @@ def batch():
     return random_batch(jax.random.PRNGKey(7))
 
 
-# Identical programs (same config in two tests) compile once per session.
-jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+# Identical programs (same config in two tests, CLI runs in subprocesses) compile once: the
+# runs' own compile_cache=on reads this variable, so every test shares the project's cache.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
+                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".jax_cache"))
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])

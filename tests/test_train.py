@@ -8,11 +8,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import merged
 
 from dea_mjx.config import ConfigError, load_config
 from dea_mjx.logger import read_metrics
 from dea_mjx.run import main
-from dea_mjx.runner import seed_keys, train
+from dea_mjx.drivers import seed_keys
+from dea_mjx.runner import train
 from dea_mjx.train import make_mjx_train
 from envs import MjxVecEnv, get_task
 
@@ -22,31 +24,31 @@ TINY = ["env=cartpole-balance", "parallel_envs=2", "total_steps=160", "warmup_st
 
 
 def tiny(tmp_path, *extra):
-    return load_config(TINY + [f"out_dir={tmp_path}"] + list(extra))
+    return load_config(merged(TINY, [f"out_dir={tmp_path}"], extra))
 
 
 def learner_rows(path):
     return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in read_metrics(path)]
 
 
-def test_train_chunk_traces_once_for_every_chunk_length(tmp_path):
+def test_one_chunk_program_serves_warmup_and_learning_of_every_length(tmp_path):
     cfg = tiny(tmp_path)
     task = get_task(cfg.env)
     env, eval_env = MjxVecEnv(task, 2, episode_length=40), MjxVecEnv(task, 2, episode_length=40)
     trainer = make_mjx_train(cfg, env, eval_env)
     traces = []
 
-    def counted(state, n):
+    def counted(state, n, learning):
         traces.append(1)
-        return jax.vmap(trainer.train_chunk, in_axes=(0, None))(state, n)
+        return jax.vmap(trainer.chunk, in_axes=(0, None, None))(state, n, learning)
 
     chunk = jax.jit(counted, donate_argnums=0)
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
-    for n in (3, 5, 1):
-        state, metrics = chunk(state, jnp.int32(n))
-    assert len(traces) == 1
+    for n, learning in ((3, False), (5, True), (1, True)):
+        state, metrics = chunk(state, jnp.int32(n), jnp.bool_(learning))
+    assert len(traces) == 1  # warm-up and learning chunks of every length: one program
     assert int(state.env_steps[0]) == 2 * 9
-    assert int(state.learner.step[0]) == 9 * cfg.updates_per_step
+    assert int(state.learner.step[0]) == 6 * cfg.updates_per_step  # no updates in warm-up
     assert int(state.replay.size[0]) == 18
 
 
@@ -64,8 +66,8 @@ def test_fresh_state_has_the_types_of_a_trained_one(tmp_path, env_name):
     env = MjxVecEnv(task, 2, episode_length=40)
     trainer = make_mjx_train(cfg, env, env)
     fresh = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
-    warmed = jax.eval_shape(trainer.warmup_chunk, fresh, jnp.int32(1))[0]
-    trained = jax.eval_shape(trainer.train_chunk, warmed, jnp.int32(1))[0]
+    warmed = jax.eval_shape(trainer.chunk, fresh, jnp.int32(1), jnp.bool_(False))[0]
+    trained = jax.eval_shape(trainer.chunk, warmed, jnp.int32(1), jnp.bool_(True))[0]
     assert avals(fresh) == avals(warmed) == avals(trained)
 
 
@@ -90,7 +92,8 @@ def test_metrics_file_is_complete(tmp_path):
     train(tiny(tmp_path, "algo=redq", "ensemble_size=3"))
     rows = read_metrics(tmp_path / "metrics.jsonl")
     assert rows[-1]["env_steps"] == 160
-    assert [r["env_steps"] for r in rows] == [64, 96, 128, 160]
+    assert [r["env_steps"] for r in rows] == [32, 64, 96, 128, 160]  # warm-up ends at 64
+    assert "critic/loss" not in rows[0] and "train/episodes" in rows[0]
     last = rows[-1]
     for key in ("eval/return", "time/sps", "critic/loss", "kappa/bar", "kappa/actor", "alpha/value",
                 "actor/entropy", "ensemble/disagreement", "updates"):

@@ -83,18 +83,20 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
     over ``seeds``; ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...)."""
     from dea_mjx import buffer
     from dea_mjx.config import load_config
-    from dea_mjx.runner import seed_keys
+    from dea_mjx.drivers import seed_keys
     from dea_mjx.train import make_mjx_train
     from envs import make_mjx
 
-    cfg = load_config([f"env={env_name}", f"parallel_envs={envs}", "progress=false", *overrides])
+    # No regime named: the defaults plus ``overrides`` (not the scale rule's massive preset).
+    plain = [] if any(o.startswith("regime=") for o in overrides) else ["regime="]
+    cfg = load_config([f"env={env_name}", f"parallel_envs={envs}", "progress=false", *plain, *overrides])
     env = make_mjx(env_name, envs)
     trainer = make_mjx_train(cfg, env, env)
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
 
     @partial(jax.jit, donate_argnums=0)
     def chunk(state, n):
-        return jax.vmap(trainer.train_chunk, in_axes=(0, None))(state, n)
+        return jax.vmap(trainer.chunk, in_axes=(0, None, None))(state, n, jnp.bool_(True))
 
     box = {"state": state}
 
@@ -120,25 +122,25 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
     """Ours, faithful mode: the host path's per-env-step jitted call (store, U updates, next
     action), ``steps`` calls per timed chunk; ``overrides`` are extra ``key=value`` settings."""
     from dea_mjx.config import load_config
-    from dea_mjx.runner import seed_keys
+    from dea_mjx.drivers import seed_keys
     from dea_mjx.train import make_host_train
-    from envs.mjx import EnvStep
+    from envs.types import EnvStep
 
     cfg = load_config(["env=Hopper-v5", f"ensemble_size={ensemble}", f"updates_per_step={updates}",
                        f"seeds={seeds}", f"batch_size={batch}", f"buffer_size={buffer}", *overrides])
     trainer = make_host_train(cfg, obs_size, action_size, 1)
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
-    step_fn = jax.jit(jax.vmap(trainer.train_step), donate_argnums=0)
+    step_fn = jax.jit(jax.vmap(trainer.step, in_axes=(0,) * 5 + (None,)), donate_argnums=0)
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(seeds, 1, obs_size)).astype(np.float32)
     action = np.zeros((seeds, 1, action_size), np.float32)
     env_step = EnvStep(obs, obs, np.ones((seeds, 1), np.float32), np.zeros((seeds, 1), bool),
                        np.zeros((seeds, 1), bool))
-    box = {"state": state}
+    box, learning = {"state": state}, jnp.bool_(True)
 
     def call():
         for _ in range(steps):
-            box["state"], act, _ = step_fn(box["state"], obs, action, env_step, obs)
+            box["state"], act, _ = step_fn(box["state"], obs, action, env_step, obs, learning)
             np.asarray(act)  # the host needs the action every step, as in training
         return act
 

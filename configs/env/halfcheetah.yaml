@@ -1,4 +1,0 @@
-# halfcheetah: Brax envs, backend=mjx
-backend: mjx
-episode_length: 1000
-action_repeat: 1

@@ -1,0 +1,189 @@
+"""Backend drivers: what the one host loop (``dea_mjx/runner.py``) needs from a backend.
+
+A driver owns the training state of every seed and offers five things:
+
+    advance(first, n, learning) -> metrics   n vector steps from vector step ``first``
+    evaluate(index) -> [seeds] returns       deterministic episodes (evaluation ``index``)
+    save(ckpt, step, meta) / restore(ckpt, step) -> meta     the complete state, host envs too
+    learner() -> LearnerState                the learner of seed 0's first device (for checks)
+    updates() -> int                         gradient updates applied so far (per seed)
+
+``mjx``: envs step inside one jitted chunk program on the device. ``host``: CPU MuJoCo envs
+step in Python, one jitted call per env step. ``DRIVERS`` maps a backend name to its driver:
+a new backend is a new class here (or a module) plus one entry in that table.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dea_mjx import parallel
+from dea_mjx.config import Config
+from dea_mjx.programs import Programs
+
+TRAIN_KEYS = ("train/episodes", "train/return")  # the only metrics a warm-up chunk has
+
+
+def seed_keys(cfg: Config) -> jax.Array:
+    """Seed i of the run uses PRNGKey(seed + i): the same key a 1-seed run with that seed uses."""
+    return jnp.stack([jax.random.PRNGKey(cfg.seed + i) for i in range(cfg.seeds)])
+
+
+def eval_key(cfg: Config, index: int) -> jax.Array:
+    """Evaluation keys are separate from the training stream, so evaluating changes nothing."""
+    return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(cfg.seed + i), 10_000 + index)
+                      for i in range(cfg.seeds)])
+
+
+def task_lengths(cfg: Config) -> dict:
+    """Episode length and action repeat overrides for the env constructors (None = the task's)."""
+    return dict(episode_length=cfg.episode_length or None, action_repeat=cfg.action_repeat or None)
+
+
+def warmup_only(metrics: dict) -> dict:
+    """A warm-up chunk's learner metrics are placeholders (no update ran): drop them."""
+    return {k: v for k, v in metrics.items() if k in TRAIN_KEYS}
+
+
+class Driver(Protocol):
+    def advance(self, first: int, n: int, learning: bool) -> dict: ...
+    def evaluate(self, index: int) -> np.ndarray: ...
+    def save(self, ckpt, step: int, meta: dict) -> None: ...
+    def restore(self, ckpt, step: int) -> dict: ...
+    def learner(self): ...
+    def updates(self) -> int: ...
+
+
+class MjxDriver:
+    """Every seed's envs, replay and learner on the device; a chunk is one compiled call."""
+
+    def __init__(self, cfg: Config, spread: parallel.Spread, programs: Programs):
+        from dea_mjx.train import make_mjx_train
+        from envs import MjxVecEnv, get_task
+
+        task = get_task(cfg.env)
+        local = parallel.local_config(cfg, spread.devices)  # one device's slice under "data"
+        env = MjxVecEnv(task, local.parallel_envs, **task_lengths(cfg))
+        eval_env = MjxVecEnv(task, cfg.eval_episodes, **task_lengths(cfg))
+        trainer = make_mjx_train(local, env, eval_env, spread.axis_name)
+        self.cfg, self.spread = cfg, spread
+        keys = spread.init_keys(seed_keys(cfg))
+        self.state = programs.compile("init", jax.jit(spread.per_seed(trainer.init)), keys)(keys)
+        self._chunk = programs.lazy("chunk", jax.jit(spread.per_seed(trainer.chunk, shared=2),
+                                                     donate_argnums=0))
+        if spread.data:  # the parameters are replicated: evaluate device 0's copy
+            self._evaluate = programs.lazy("evaluate", jax.jit(jax.vmap(trainer.evaluate)))
+        else:
+            self._evaluate = programs.lazy("evaluate", jax.jit(spread.per_seed(trainer.evaluate, seeded=2)))
+
+    def advance(self, first: int, n: int, learning: bool) -> dict:
+        self.state, metrics = self._chunk(self.state, jnp.int32(n), jnp.bool_(learning))
+        metrics = jax.device_get(self.spread.first_device(metrics))  # data: the same on every device
+        return metrics if learning else warmup_only(metrics)
+
+    def evaluate(self, index: int) -> np.ndarray:
+        state = self.spread.first_device(self.state) if self.spread.data else self.state
+        return np.asarray(self._evaluate(state, self.spread.place_seeds(eval_key(self.cfg, index))))
+
+    def save(self, ckpt, step: int, meta: dict) -> None:
+        ckpt.save(step, self.state, meta)
+
+    def restore(self, ckpt, step: int) -> dict:
+        self.state, meta, _ = ckpt.restore(step, self.state)
+        return meta
+
+    def learner(self):
+        return self.spread.first_device(self.state).learner
+
+    def updates(self) -> int:
+        return int(np.asarray(self.state.learner.step).reshape(-1)[0])
+
+
+class HostDriver:
+    """CPU MuJoCo envs in Python; the learner jitted, one call per env step for every seed."""
+
+    def __init__(self, cfg: Config, spread: parallel.Spread, programs: Programs):
+        from dea_mjx.train import make_host_train
+        from envs import get_task
+        from envs.host import HostVecEnv
+
+        task = get_task(cfg.env)
+        S, E = cfg.seeds, cfg.parallel_envs
+        # Env j of seed i: a seed of its own, disjoint from every eval env's.
+        self.env = HostVecEnv(task, [(cfg.seed + i) * 1000 + j for i in range(S) for j in range(E)],
+                              **task_lengths(cfg))
+        self.eval_env = HostVecEnv(task, [10**6 + (cfg.seed + i) * 1000 + j
+                                          for i in range(S) for j in range(cfg.eval_episodes)],
+                                   **task_lengths(cfg))
+        trainer = make_host_train(cfg, task.obs_size, task.action_size, E)
+        self.cfg, self.S, self.E = cfg, S, E
+        keys = spread.place_seeds(seed_keys(cfg))
+        self.state = programs.compile("init", jax.jit(spread.per_seed(trainer.init)), keys)(keys)
+        self._step = programs.lazy("step", jax.jit(spread.per_seed(trainer.step, seeded=5, shared=1),
+                                                   donate_argnums=0))
+        self._first = programs.lazy("first_action", jax.jit(spread.per_seed(trainer.first_action,
+                                                                            seeded=2, shared=1)))
+        self._greedy = programs.lazy("evaluate", jax.jit(spread.per_seed(trainer.greedy, seeded=2)))
+        self.obs = self._shaped(self.env.reset())
+        self.action = None  # the first action is drawn by the first advance (or restored)
+        self.returns = np.zeros(S * E)
+
+    def _shaped(self, x) -> np.ndarray:
+        return np.asarray(x).reshape((self.S, self.E) + np.shape(x)[1:])
+
+    def _learning(self, t: int) -> bool:
+        """Step t learns once the warm-up transitions are in the replay (t + 1 >= warm-up)."""
+        return t + 1 >= self.cfg.warmup_vector_steps
+
+    def advance(self, first: int, n: int, learning: bool) -> dict:
+        S, E = self.S, self.E
+        if self.action is None:
+            self.state, action = self._first(self.state, self.obs, jnp.bool_(self._learning(-1)))
+            self.action = np.asarray(action)
+        finished_sum, finished_n, metrics = np.zeros(S), np.zeros(S), {}
+        for t in range(first, first + n):
+            step = self.env.step(self.action.reshape(S * E, -1))
+            self.returns += step.reward
+            done = step.terminated | step.truncated
+            finished_sum += (self.returns * done).reshape(S, E).sum(1)
+            finished_n += done.reshape(S, E).sum(1)
+            self.returns[done] = 0.0
+            batch_step = type(step)(*(self._shaped(x) for x in step))
+            next_obs = self._shaped(step.obs)
+            self.state, action, metrics = self._step(self.state, self.obs, self.action, batch_step,
+                                                     next_obs, jnp.bool_(self._learning(t)))
+            self.action = np.asarray(action)  # the env needs it now: the one sync per step
+            self.obs = next_obs
+        learned = self._learning(first + n - 1)
+        metrics = jax.device_get(metrics) if learned else {}
+        return metrics | {"train/episodes": finished_n,
+                          "train/return": np.where(finished_n > 0, finished_sum / np.maximum(finished_n, 1), np.nan)}
+
+    def evaluate(self, index: int) -> np.ndarray:
+        from dea_mjx.evaluate import host_evaluate
+
+        return host_evaluate(self.eval_env, self._greedy, self.state, self.S)
+
+    def save(self, ckpt, step: int, meta: dict) -> None:
+        host = {"env": self.env.get_state(), "obs": self.obs, "action": self.action,
+                "returns": self.returns.copy()}
+        ckpt.save(step, self.state, meta, host)
+
+    def restore(self, ckpt, step: int) -> dict:
+        self.state, meta, host = ckpt.restore(step, self.state)
+        self.env.set_state(host["env"])
+        self.obs, self.action, self.returns = host["obs"], host["action"], host["returns"]
+        return meta
+
+    def learner(self):
+        return self.state.learner
+
+    def updates(self) -> int:
+        return int(np.asarray(self.state.learner.step).reshape(-1)[0])
+
+
+DRIVERS: dict[str, type] = {"mjx": MjxDriver, "host": HostDriver}
