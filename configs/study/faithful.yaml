@@ -1,0 +1,15 @@
+# The paper's protocol (one env per seed, batch 256) with the learner on a GPU and CPU MuJoCo
+# envs on the device machine's CPUs. cost_s: whole-cell seconds on an H100/H200 (estimates).
+name: faithful
+cells:
+  # Sample-efficient regime (N = 10, UTD 20), 25k env steps = 500k updates per seed.
+  - {task: Hopper-v5, algo: dea, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 540}
+  - {task: Hopper-v5, algo: redq, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 540}
+  - {task: Hopper-v5, algo: sac, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 500}
+  # Interactive regime (N = 2, UTD 1), dm_control on CPU MuJoCo, 100k env steps.
+  - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 500,
+     extra: [buffer_size=100000]}
+  - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 500,
+     extra: [buffer_size=100000]}
+  - {task: cheetah-run, algo: sac, regime: interactive, seeds: 10, steps: 100000, cost_s: 500,
+     extra: [buffer_size=100000]}

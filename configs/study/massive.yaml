@@ -1,0 +1,20 @@
+# The massive-mode study (GPU): ours (DEA, REDQ at N = 10; SAC at N = 2) beside the Brax SAC
+# peer at the same envs, updates per vector step and batch. Each cell fits one call of ~9 min
+# on an H100/H200 (cost_s: whole-cell seconds, compile included; replaced by measured ones).
+name: massive
+cells:
+  - {task: ant, algo: dea, regime: massive, seeds: 5, steps: 3000000, cost_s: 200}
+  - {task: ant, algo: sac, regime: massive, seeds: 5, steps: 3000000, cost_s: 150,
+     extra: [ensemble_size=2]}
+  - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200}
+  # Brax SAC set like our massive preset (tools/brax_peer.py: like_ours), 3M steps per seed.
+  - {task: ant, algo: brax-sac, seeds: 5, steps: 3000000, cost_s: 450}
+  # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8.
+  - {task: cheetah-run, algo: dea, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
+     extra: [parallel_envs=128]}
+  - {task: cheetah-run, algo: sac, regime: massive, seeds: 5, steps: 2000000, cost_s: 450,
+     extra: [parallel_envs=128, ensemble_size=2]}
+  - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
+     extra: [parallel_envs=128]}
+  # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3).
+  - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 540}

@@ -1,0 +1,204 @@
+"""A study as cells: each cell is one task × algorithm × regime × S vmapped seeds × a step
+budget, sized to finish (install, compile, train, evaluate) inside one bounded call.
+
+    python tools/study.py STUDY --list                     # each cell's state
+    python tools/study.py STUDY --next --budget 540        # the first unfinished cell that fits
+    python tools/study.py STUDY --all --budget 540         # cells one after another while they fit
+
+``STUDY`` is ``configs/study/<STUDY>.yaml`` (or a path): a list of cells with ``task``,
+``algo`` (``dea``, ``redq``, ``sac`` or ``brax-sac``, the peer), ``regime``, ``seeds``, ``steps``,
+optional ``name`` (default: the algo), ``extra`` keys and ``cost_s`` (an estimate of the whole
+cell's seconds; the last attempt's wall time replaces it). A cell runs into
+``<out>/<task>/<name>.running`` under a deadline; when it finishes it becomes
+``<out>/<task>/<name>/`` with a ``cell.json`` (command, card, wall time), when it is cut short
+it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as a result)
+and is redone by the next call. ``--tar FILE`` packs the study's cells into FILE after every
+cell, so a call that is cut still hands back what it finished.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tarfile
+import time
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+EVALS = 6  # evaluations per cell (plus the one at the end)
+
+
+def load_study(name: str) -> tuple[str, list[dict]]:
+    path = Path(name) if name.endswith(".yaml") else ROOT / "configs" / "study" / f"{name}.yaml"
+    if not path.exists():
+        choices = sorted(p.stem for p in (ROOT / "configs" / "study").glob("*.yaml"))
+        raise SystemExit(f"error: no study {name!r}; choose one of: {', '.join(choices)}")
+    data = yaml.safe_load(path.read_text())
+    cells = [dict(c, name=c.get("name", c["algo"])) for c in data["cells"]]
+    for cell in cells:
+        for field in ("task", "algo", "seeds", "steps"):
+            if field not in cell:
+                raise SystemExit(f"error: a cell of {path.name} has no {field!r}: {cell}")
+    return data.get("name", path.stem), cells
+
+
+def cell_dir(out: Path, cell: dict, suffix: str = "") -> Path:
+    return out / cell["task"] / (cell["name"] + suffix)
+
+
+def state(out: Path, cell: dict) -> str:
+    if (cell_dir(out, cell) / "cell.json").exists():
+        return "done"
+    if cell_dir(out, cell, ".partial").exists():
+        return "partial"
+    return "todo"
+
+
+def estimate(out: Path, cell: dict) -> float:
+    """Seconds the cell needs: the last attempt's (a cut one scaled up by the share it did),
+    else the study's own estimate."""
+    for suffix in ("", ".partial"):
+        path = cell_dir(out, cell, suffix) / "cell.json"
+        if path.exists():
+            last = json.loads(path.read_text())
+            return last["wall_s"] / max(last.get("fraction", 1.0), 0.05)
+    return float(cell.get("cost_s", 0))
+
+
+def command(cell: dict, run_dir: Path) -> list[str]:
+    steps, seeds = int(cell["steps"]), int(cell["seeds"])
+    if cell["algo"] == "brax-sac":
+        sets = [f"{k}={json.dumps(v)}" for k, v in (cell.get("extra") or {}).items()]
+        return [sys.executable, str(ROOT / "tools" / "brax_peer.py"), "--env", cell["task"],
+                "--seeds", str(seeds), "--steps", str(steps), "--num-evals", str(EVALS + 1),
+                "--out", str(run_dir), *(["--set", *sets] if sets else [])]
+    keys = {"env": cell["task"], "algo": cell["algo"], "regime": cell.get("regime", ""),
+            "total_steps": steps, "seeds": seeds, "eval_every": steps // EVALS,
+            "log_every": steps // (2 * EVALS), "eval_episodes": 10, "keep": 1}
+    for item in cell.get("extra") or []:  # the cell's own keys replace the study's defaults
+        name, _, value = item.partition("=")
+        keys[name] = value
+    return [sys.executable, "-m", "dea_mjx.run", *(f"{k}={v}" for k, v in keys.items()),
+            f"out_dir={run_dir}"]
+
+
+def reached(run_dir: Path, cell: dict) -> float:
+    """The share of the cell's steps its metrics reached (0 when none were written)."""
+    files = list(run_dir.glob("metrics.jsonl")) + list(run_dir.glob("seed_*/metrics.jsonl"))
+    steps = []
+    for path in files:
+        lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+        steps.append(lines[-1]["env_steps"] if lines else 0)
+    if not steps:
+        return 0.0
+    per_seed = sum(steps) / int(cell["seeds"]) if cell["algo"] == "brax-sac" else min(steps)
+    return min(per_seed / int(cell["steps"]), 1.0)
+
+
+def card() -> str:
+    try:
+        out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
+                             capture_output=True, text=True, timeout=20)
+        return out.stdout.strip().splitlines()[0] if out.returncode == 0 and out.stdout.strip() else "cpu"
+    except (OSError, subprocess.TimeoutExpired):
+        return "cpu"
+
+
+def run_cell(out: Path, cell: dict, deadline: float) -> str:
+    """Runs one cell until it finishes or the deadline; returns its new state."""
+    running = cell_dir(out, cell, ".running")
+    shutil.rmtree(running, ignore_errors=True)
+    running.mkdir(parents=True)
+    cmd = command(cell, running)
+    print(f"study: {cell['task']}/{cell['name']} ({deadline - time.time():.0f} s left): {' '.join(cmd[1:])}",
+          flush=True)
+    start = time.time()
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
+    try:
+        code = proc.wait(timeout=max(deadline - start, 1))
+    except subprocess.TimeoutExpired:  # cut: the metrics on disk are kept, marked partial
+        os.killpg(proc.pid, signal.SIGKILL)
+        code = proc.wait()
+    wall = time.time() - start
+    finished = code == 0 and (running / "summary.json").exists() or (
+        cell["algo"] == "brax-sac" and code == 0)
+    record = {"cell": cell, "command": " ".join(cmd[1:]).replace(str(running), "<cell>"),
+              "card": card(), "wall_s": round(wall, 1), "exit_code": code,
+              "fraction": 1.0 if finished else reached(running, cell),
+              "state": "done" if finished else "partial", "date": time.strftime("%Y-%m-%d")}
+    (running / "cell.json").write_text(json.dumps(record, indent=1) + "\n")
+    if finished:  # the record is config, metrics, summary: heavy outputs go
+        for heavy in ("checkpoints", "tb"):
+            shutil.rmtree(running / heavy, ignore_errors=True)
+        (running / "params.msgpack").unlink(missing_ok=True)
+    target = cell_dir(out, cell, "" if finished else ".partial")
+    shutil.rmtree(target, ignore_errors=True)
+    running.rename(target)
+    if finished:
+        shutil.rmtree(cell_dir(out, cell, ".partial"), ignore_errors=True)
+    print(f"study: {cell['task']}/{cell['name']} {record['state']} in {wall:.0f} s "
+          f"({record['fraction']:.0%} of its steps)", flush=True)
+    return record["state"]
+
+
+def pack(out: Path, tar_path: Path) -> None:
+    """Every cell folder (finished and partial, light files only) into one tar, atomically."""
+    tmp = tar_path.with_suffix(".tmp")
+    with tarfile.open(tmp, "w:gz") as tar:
+        for path in sorted(out.rglob("*")):
+            if path.is_file() and ".running" not in str(path) and "checkpoints" not in path.parts:
+                tar.add(path, arcname=str(path.relative_to(out.parent)))
+    tmp.replace(tar_path)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("study")
+    parser.add_argument("--list", action="store_true")
+    parser.add_argument("--next", action="store_true", help="run the first unfinished cell that fits")
+    parser.add_argument("--all", action="store_true", help="run cells while the budget lasts")
+    parser.add_argument("--budget", type=float, default=540.0, help="seconds this call may take")
+    parser.add_argument("--out", type=Path, help="results root (default docs/results/<study>)")
+    parser.add_argument("--only", default="", help="comma list of task/name cells to consider")
+    parser.add_argument("--tar", type=Path, help="pack the cells into this file after every cell")
+    args = parser.parse_args(argv)
+    name, cells = load_study(args.study)
+    out = args.out or ROOT / "docs" / "results" / name
+    if args.only:
+        wanted = set(args.only.split(","))
+        cells = [c for c in cells if f"{c['task']}/{c['name']}" in wanted]
+    if args.list or not (args.next or args.all):
+        for cell in cells:
+            print(f"{state(out, cell):8} {cell['task']}/{cell['name']:<14} seeds={cell['seeds']} "
+                  f"steps={cell['steps']:,} ~{estimate(out, cell):.0f} s")
+        return 0
+    deadline = time.time() + args.budget
+    ran = 0
+    for cell in cells:
+        if state(out, cell) == "done":
+            continue
+        left = deadline - time.time()
+        if estimate(out, cell) > left:
+            print(f"study: skip {cell['task']}/{cell['name']}: needs ~{estimate(out, cell):.0f} s, "
+                  f"{left:.0f} s left", flush=True)
+            continue
+        run_cell(out, cell, deadline)
+        ran += 1
+        if args.tar:
+            pack(out, args.tar)
+        if args.next:
+            break
+    if not ran:
+        print("study: no unfinished cell fits the budget", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
