@@ -19,13 +19,6 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-# Keys that fix array shapes or the state layout: a resume may not change them.
-SHAPE_KEYS = ("env", "backend", "algo", "parallel_envs", "seeds", "buffer_size", "ensemble_size",
-              "hidden_sizes", "critic_layer_norm", "normalize_obs", "updates_per_step",
-              "batch_size", "eval_episodes", "episode_length", "action_repeat",
-              "devices", "device_strategy")  # data parallel adds a device axis
-
-
 class Checkpointer:
     def __init__(self, directory: Path, keep: int):
         self.directory = Path(directory).absolute()
@@ -75,14 +68,3 @@ def _nonempty_leaves(tree: Any) -> dict:
     """The tree's leaves by flat index, without zero-size arrays (orbax refuses those; MJX
     env states hold some, e.g. actuator activations of models without them)."""
     return {str(i): x for i, x in enumerate(jax.tree.leaves(tree)) if np.size(x) > 0}
-
-
-def shape_changes(saved: dict, current: dict) -> list[str]:
-    """The shape-fixing keys whose values differ between a saved and a current config."""
-    def norm(v):
-        return list(v) if isinstance(v, (list, tuple)) else v
-    return [k for k in SHAPE_KEYS if norm(saved.get(k)) != norm(current.get(k))]
-
-
-def tree_bytes(tree: Any) -> int:
-    return sum(np.asarray(x).nbytes for x in jax.tree.leaves(tree))

@@ -175,8 +175,8 @@ def _resume_base(overrides: dict) -> dict:
     differs from the saved run is refused in one line (it would change what the run computes)."""
     saved = saved_config(str(overrides.get("out_dir", "")))
     norm = lambda v: list(v) if isinstance(v, (list, tuple)) else v  # noqa: E731
-    changed = [k for k, v in overrides.items()
-               if k not in RESUMABLE and norm(v) != norm(saved.get(k))]
+    changed = [k for k in KEYS if k in overrides and k not in RESUMABLE
+               and norm(overrides[k]) != norm(saved.get(k))]
     if changed:
         diffs = ", ".join(f"{k}: {norm(saved.get(k))} -> {norm(overrides[k])}" for k in changed)
         raise ConfigError(f"resume=true cannot change {diffs} (a resume may change only "

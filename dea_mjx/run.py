@@ -6,9 +6,37 @@ With no arguments it runs the embedded default: a short DEA run on ``cartpole-ba
 
 from __future__ import annotations
 
+import logging
 import sys
+import warnings
+
+import numpy as np
 
 from dea_mjx.config import ConfigError, help_text, load_config
+
+# Upstream notices that tell a user of this CLI nothing they can act on.
+QUIET = (r"Brax System, piplines and environments are not actively being maintained",
+         r"JAXopt is no longer maintained", r"Accessing `\w+` directly from `Data` is deprecated")
+
+
+def quiet_upstream() -> None:
+    for message in QUIET:
+        warnings.filterwarnings("ignore", message=message)
+
+    class NoTotalMass(logging.Filter):  # absl: MuJoCo's deprecated `settotalmass` compiler flag
+        def filter(self, record):
+            return "settotalmass" not in record.getMessage()
+
+    logging.getLogger("absl").addFilter(NoTotalMass())
+
+
+def describe_return(value) -> str:
+    """The final evaluation as a number (mean over seeds, with the spread when several)."""
+    if value is None:
+        return "no evaluation (the run ended inside warm-up)"
+    arr = np.atleast_1d(np.asarray(value, float))
+    text = f"{arr.mean():.1f}" + (f" (seeds {arr.min():.1f}..{arr.max():.1f})" if arr.size > 1 else "")
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help", "help") for a in argv):
         print(help_text())
         return 0
+    quiet_upstream()
     try:
         cfg = load_config(argv)
     except ConfigError as err:
@@ -37,10 +66,26 @@ def main(argv: list[str] | None = None) -> int:
     except StopRequested as err:
         print(str(err), file=sys.stderr)
         return 130
-    ret = summary.get("eval_return")
+    except OSError as err:  # a full disk or a folder gone mid-run: the last checkpoint stays
+        print(f"error: cannot write {err.filename or 'the run outputs'}: {err.strerror or err}",
+              file=sys.stderr)
+        return 2
+    scale = scale_note(cfg)
     print(f"done: {summary['env_steps']:,} env steps per seed in {summary['wall_s']:.0f} s; "
-          f"final eval return {ret}; outputs in {summary['out_dir']}")
+          f"final eval return {describe_return(summary.get('eval_return'))}{scale}; "
+          f"outputs in {summary['out_dir']}")
     return 0
+
+
+def scale_note(cfg) -> str:
+    """A word on what a return means where the scale is known: dm_control rewards lie in
+    [0, 1] per step, so an episode earns at most its length."""
+    from envs import get_task
+
+    task = get_task(cfg.env)
+    if task.dm_control is None:
+        return ""
+    return f" (dm_control: at most {cfg.episode_length or task.episode_length} per episode)"
 
 
 if __name__ == "__main__":

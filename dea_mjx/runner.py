@@ -10,6 +10,7 @@ changes what it computes. The loop only moves small metric dicts off the device.
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -132,7 +133,8 @@ def train(cfg: Config) -> dict:
     if cfg.resume:  # log points after the checkpoint we continue from are redone
         truncate_metrics(out / "metrics.jsonl", meta["env_steps"])
     write_config(cfg, out, backend, spread)
-    logger = MetricsLogger(out, cfg.total_steps, cfg.seeds, cfg.progress, append=cfg.resume)
+    logger = MetricsLogger(out, cfg.total_steps, cfg.seeds, cfg.progress, append=cfg.resume,
+                           quiet_s=float(os.environ.get("DEA_MJX_QUIET_S", 20)))
     for line in header(cfg, backend, spread):
         logger.say(line)
     if meta:

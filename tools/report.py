@@ -28,14 +28,20 @@ def read_run(run_dir: Path) -> dict:
 # Config keys that make two runs of one env and algorithm different experiments: where they
 # differ, the runs are reported apart, labelled ``algo[key=value,...]``.
 VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
-                "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "backend")
+                "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
+                "kappa_init", "backend")
+PEERS = ("brax-sac",)
 
 
 def label_variants(runs: list[dict]) -> None:
-    """Sets ``run["label"]``: the algorithm, plus the variant keys that differ within its env."""
+    """Sets ``run["label"]``: the algorithm, plus the variant keys that set apart runs of that
+    algorithm on one env (a peer is labelled by its name alone)."""
     groups = defaultdict(list)
     for run in runs:
-        groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+        if run["cfg"]["algo"] in PEERS:
+            run["label"] = run["cfg"]["algo"]
+        else:
+            groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
     for members in groups.values():
         differ = [k for k in VARIANT_KEYS if len({str(m["cfg"].get(k)) for m in members}) > 1]
         for run in members:
@@ -124,10 +130,16 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
 
 
 def average_ranks(table: list[dict]) -> dict:
-    """Rank 1 = best per env and metric, averaged over envs (paper Table 3)."""
+    """Rank 1 = best per env and metric, averaged over envs (paper Table 3) — only among the
+    algorithms that ran on every env of the table (one study's runs); {} when fewer than two."""
+    envs = {r["env"] for r in table}
+    complete = [a for a in {r["algo"] for r in table}
+                if {r["env"] for r in table if r["algo"] == a} == envs]
+    if len(complete) < 2:
+        return {}
     ranks = defaultdict(lambda: defaultdict(list))
-    for env in {r["env"] for r in table}:
-        rows = [r for r in table if r["env"] == env]
+    for env in envs:
+        rows = [r for r in table if r["env"] == env and r["algo"] in complete]
         for metric in ("final", "iqm", "aulc"):
             order = sorted(rows, key=lambda r: -np.nan_to_num(r[metric], nan=-np.inf))
             for rank, row in enumerate(order, 1):
@@ -135,14 +147,19 @@ def average_ranks(table: list[dict]) -> dict:
     return {algo: {m: float(np.mean(v)) for m, v in d.items()} for algo, d in ranks.items()}
 
 
+def number(x: float) -> str:
+    return "—" if not np.isfinite(x) else f"{x:,.0f}"
+
+
 def markdown(table: list[dict], ranks: dict) -> str:
     lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | wall s | s to peer final |",
              "|---|---|---|---|---|---|---|---|"]
     for r in table:
-        lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {r['final']:.1f} | "
-                     f"{r['iqm']:.1f} [{r['iqm_lo']:.1f}, {r['iqm_hi']:.1f}] | {r['aulc']:.1f} | "
-                     f"{r['wall_s']:.0f} | {r['s_to_peer_final']:.0f} |")
-    if len({r["algo"] for r in table}) > 1:
+        interval = "—" if r["seeds"] < 2 else f"[{number(r['iqm_lo'])}, {number(r['iqm_hi'])}]"
+        lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {number(r['final'])} | "
+                     f"{number(r['iqm'])} {interval} | {number(r['aulc'])} | "
+                     f"{number(r['wall_s'])} | {number(r['s_to_peer_final'])} |")
+    if ranks:
         lines += ["", "| algo | avg rank final | avg rank IQM | avg rank AULC |", "|---|---|---|---|"]
         for algo, d in sorted(ranks.items()):
             lines.append(f"| {algo} | {d['final']:.2f} | {d['iqm']:.2f} | {d['aulc']:.2f} |")
@@ -150,46 +167,64 @@ def markdown(table: list[dict], ranks: dict) -> str:
 
 
 def plot(runs: list[dict], out: Path) -> list[Path]:
+    """One figure per env: eval return, κ̄ and κ per run and seed, atanh κ̄ + atanh κ (under
+    Adam both follow one sign signal with opposite signs, so the sum stays near its start),
+    and the ensemble disagreement. Legends sit below the panels, never over them."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     written = []
-    envs = sorted({r["cfg"]["env"] for r in runs})
-    for env in envs:
+    for env in sorted({r["cfg"]["env"] for r in runs}):
         env_runs = [r for r in runs if r["cfg"]["env"] == env]
-        fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-        for algo in sorted({r["label"] for r in env_runs}):
-            for run in (r for r in env_runs if r["label"] == algo):
+        fig, axes = plt.subplots(1, 4, figsize=(20, 5.2), layout="constrained")
+        for label in sorted({r["label"] for r in env_runs}):
+            members = [r for r in env_runs if r["label"] == label]
+            color = None
+            for i, run in enumerate(members):
                 steps, values = series(run, "eval/return")
                 if len(steps):
-                    mean = np.nanmean(values, axis=1)
-                    axes[0].plot(steps, mean, label=algo)
-                    axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), alpha=0.2)
+                    line = axes[0].plot(steps, np.nanmean(values, axis=1), color=color,
+                                        label=label if i == 0 else None)[0]
+                    color = line.get_color()
+                    axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1),
+                                         color=color, alpha=0.15)
                 steps, values = series(run, "ensemble/disagreement")
                 if len(steps):
-                    axes[2].plot(steps, np.nanmean(values, axis=1), label=algo)
+                    axes[3].plot(steps, np.nanmean(values, axis=1), color=color, label=label if i == 0 else None)
                 if run["cfg"]["algo"] == "dea":
-                    for key, style in (("kappa/bar", "-"), ("kappa/actor", "--")):
-                        steps, values = series(run, key)
-                        for s in range(values.shape[1]):
-                            axes[1].plot(steps, values[:, s], style, alpha=0.7,
-                                         label=f"{'κ̄' if key == 'kappa/bar' else 'κ'} seed {s}")
-        axes[0].set(title=f"{env}: eval return", xlabel="env steps")
-        axes[1].set(title="DEA κ̄ (solid) and κ (dashed)", xlabel="env steps", ylim=(-1, 1))
-        axes[2].set(title="ensemble disagreement δ", xlabel="env steps")
+                    _plot_kappa(axes[1], axes[2], run, label, color)
+        axes[0].set(title=f"{env}: eval return (seed mean, min-max band)", xlabel="env steps", ylabel="return")
+        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ",
+                    ylim=(-1, 1))
+        axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
+        axes[3].set(title="ensemble disagreement δ (seed mean)", xlabel="env steps",
+                    ylabel="mean |Q_i − Q_j|")
         for ax in axes:
             ax.grid(alpha=0.3)
-        axes[0].legend()
-        if axes[1].lines and len(axes[1].lines) <= 10:
-            axes[1].legend(fontsize=7)
-        fig.tight_layout()
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=7,
+                          ncol=2, frameon=False)
         path = out / f"{env}.png"
-        fig.savefig(path, dpi=100)
+        fig.savefig(path, dpi=90)
         plt.close(fig)
         written.append(path)
     return written
+
+
+def _plot_kappa(ax_kappa, ax_sum, run: dict, label: str, color) -> None:
+    """κ̄ and κ per seed, and their atanh sum; one legend entry per run (the seeds share it)."""
+    steps, bar = series(run, "kappa/bar")
+    steps_k, actor = series(run, "kappa/actor")
+    if not len(steps) or len(steps) != len(steps_k):
+        return
+    for s in range(bar.shape[1]):
+        first = s == 0
+        ax_kappa.plot(steps, bar[:, s], "-", color=color, alpha=0.6, label=f"{label} κ̄" if first else None)
+        ax_kappa.plot(steps, actor[:, s], "--", color=color, alpha=0.6, label=f"{label} κ" if first else None)
+        total = np.arctanh(np.clip(bar[:, s], -0.999999, 0.999999)) + np.arctanh(np.clip(actor[:, s], -0.999999, 0.999999))
+        ax_sum.plot(steps, total, color=color, alpha=0.6, label=f"{label} ({bar.shape[1]} seeds)" if first else None)
 
 
 def main(argv=None) -> int:

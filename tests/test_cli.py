@@ -1,0 +1,141 @@
+"""What a newcomer meets on the command line: the headline command, resume from out_dir alone,
+extension, bad out_dirs and keys, progress in a log, help, and the compilation cache."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import merged
+from dea_mjx.config import ConfigError, help_text, load_config, KEYS
+from dea_mjx.logger import read_metrics
+from dea_mjx.run import main
+from dea_mjx.runner import train
+
+TINY = ["env=cartpole-balance", "parallel_envs=2", "warmup_steps=64", "batch_size=32",
+        "hidden_sizes=[32,32]", "log_every=32", "eval_every=96", "eval_episodes=2",
+        "episode_length=40", "progress=false"]
+
+
+def cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "dea_mjx.run", *args], capture_output=True, text=True,
+                          env={**os.environ, "JAX_PLATFORMS": "cpu", **(env or {})})
+
+
+def final_params(out):
+    from flax import serialization
+    return serialization.msgpack_restore((out / "params.msgpack").read_bytes())
+
+
+def assert_same(a, b):
+    import jax
+    import numpy as np
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_the_headline_command_is_a_real_massive_run():
+    cfg = load_config(["env=ant", "parallel_envs=1024"])
+    assert (cfg.regime, cfg.parallel_envs, cfg.ensemble_size, cfg.updates_per_step) == ("massive", 1024, 10, 8)
+    assert cfg.total_steps == 5_000_000 and cfg.normalize_obs and cfg.critic_layer_norm
+    assert load_config(["env=ant", "parallel_envs=8"]).regime == ""  # CPU-sized: the defaults
+    assert load_config(["env=ant", "parallel_envs=1024", "regime="]).ensemble_size == 2  # asked for none
+    assert load_config(["env=Hopper-v5", "parallel_envs=1024"]).regime == ""  # host task: no rule
+
+
+def test_header_says_what_runs_and_warns_on_tiny_or_cpu_sized_runs():
+    from dea_mjx import parallel
+    from dea_mjx.runner import header
+
+    cfg = load_config(["env=ant", "parallel_envs=1024", "total_steps=2048", "warmup_steps=1024"])
+    lines = header(cfg, "mjx", parallel.Spread(cfg, 1))
+    assert "ant (mjx)" in lines[0] and "dea N=10" in lines[0] and "1024 envs x 1 seeds" in lines[0]
+    assert "8 updates per seed" in lines[0] and "replay ratio 4" in lines[0]
+    assert any("only 8 gradient updates" in line for line in lines)
+    assert any("1024 mjx envs on a CPU" in line for line in lines)
+
+
+def test_resume_with_only_out_dir_extends_a_run_to_the_straight_result(tmp_path, capsys):
+    straight, parts = tmp_path / "straight", tmp_path / "parts"
+    train(load_config(TINY + ["total_steps=320", f"out_dir={straight}"]))
+    assert main(TINY + ["total_steps=160", f"out_dir={parts}"]) == 0
+    # Extension, with another log cadence: only resumable keys on the command line.
+    assert main(["resume=true", f"out_dir={parts}", "total_steps=320", "log_every=64"]) == 0
+    err = capsys.readouterr().err
+    assert f"resuming {parts} from env_steps 160" in err
+    assert_same(final_params(parts), final_params(straight))
+    rows = read_metrics(parts / "metrics.jsonl")
+    assert rows[-1]["env_steps"] == 320 and rows[-1]["updates"] == (320 - 64) // 2
+    elapsed = [r["time/elapsed"] for r in rows]
+    assert elapsed == sorted(elapsed)  # time continues across the resume
+    summary = json.loads((parts / "summary.json").read_text())
+    assert summary["wall_s"] >= elapsed[4]  # the first part's time is counted
+    assert sorted(p.name for p in (parts / "checkpoints").iterdir() if p.name.isdigit()) == ["160", "320"]
+
+
+def test_a_resume_refuses_keys_that_change_the_run_and_needs_a_run(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="has no checkpoint to resume from"):
+        load_config(["resume=true", f"out_dir={tmp_path / 'none'}"])
+    assert not (tmp_path / "none").exists()  # a refused resume leaves no folder behind
+    out = tmp_path / "run"
+    train(load_config(TINY + ["total_steps=96", f"out_dir={out}"]))
+    assert main(["resume=true", f"out_dir={out}", "batch_size=64"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot change batch_size: 32 -> 64" in err and "\n" not in err
+    assert main(["resume=true", f"out_dir={out}", "batch_size=32", "total_steps=128"]) == 0  # same value: fine
+    assert main(TINY + ["total_steps=96", f"out_dir={out}"]) == 2  # a fresh run over a finished one
+    assert "already holds a run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("out_dir", ["/proc/dea_mjx_cannot_be_here", "FILE/sub"])
+def test_an_unwritable_out_dir_is_one_line_and_exit_2(tmp_path, capsys, out_dir):
+    (tmp_path / "FILE").write_text("a file, not a folder")
+    out_dir = out_dir.replace("FILE", str(tmp_path / "FILE"))
+    assert main(TINY + ["total_steps=64", f"out_dir={out_dir}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: out_dir=") and "cannot be written" in err and "\n" not in err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["env=ant", "env=hopper"], "key 'env' given twice (env=ant and env=hopper)"),
+    (["hidden_sizes=abc"], "for example hidden_sizes=[256,256]"),
+    (["batch_size=1.5"], "for example batch_size=256"),
+    (["learn_kappa=maybe"], "for example learn_kappa=false"),
+])
+def test_duplicate_keys_and_type_errors_are_one_line(args, message, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_help_gives_every_key_one_line_of_meaning_from_the_schema():
+    text = help_text()
+    for name in KEYS:
+        line = next(line for line in text.splitlines() if line.strip().startswith(name + " "))
+        assert len(line.split()) >= 3, line  # name, default, meaning
+
+
+def test_progress_lines_and_the_compile_heartbeat_in_a_log(tmp_path):
+    proc = cli(*merged(TINY, ["progress=true", "total_steps=128", f"out_dir={tmp_path}"]),
+               env={"DEA_MJX_QUIET_S": "2"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stderr.splitlines()
+    assert any("128/128 (100%)" in line and " sps ETA " in line and "eval" in line for line in lines)
+    assert any("still compiling the" in line for line in lines)  # said while nothing else printed
+    assert "Traceback" not in proc.stderr and "not actively being maintained" not in proc.stderr
+
+
+def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
+    args = merged(TINY, ["total_steps=96", f"compile_cache={tmp_path / 'cache'}"])
+    first, second = tmp_path / "first", tmp_path / "second"
+    assert cli(*args, f"out_dir={first}").returncode == 0
+    assert cli(*args, f"out_dir={second}").returncode == 0
+    cold = json.loads((first / "summary.json").read_text())["compile"]
+    warm = json.loads((second / "summary.json").read_text())["compile"]
+    assert set(cold["programs"]) == {"init", "chunk", "evaluate"}  # warm-up shares the chunk
+    assert cold["cache_hits"] == 0 and warm["cache_hits"] == warm["compiled"] == 3
+    assert warm["cache_dir"] == str(tmp_path / "cache")
+    assert sum(p["compile_s"] for p in warm["programs"].values()) < sum(
+        p["compile_s"] for p in cold["programs"].values())
