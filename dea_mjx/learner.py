@@ -1,6 +1,8 @@
 """One DEA / REDQ / SAC update on a minibatch, in Algorithm 1's order.
 
-``update(state, batch, key) -> (state, metrics)`` is pure and jittable:
+``make_learner(cfg, obs_size, action_size).update(state, batch, key) -> (state, metrics)`` is
+pure and jittable; each line below is a pure loss function of its own here, and every one is
+minimised by the same ``gradient_step``:
 
 1. critics   θ_i ← θ_i − η ∇ Σ_i mean_B (Q_i(s, a) − y_κ̄)²        (Alg. 1, line 6)
 2. targets   θ̄_i ← τ θ_i + (1 − τ) θ̄_i                          (line 7)
@@ -40,6 +42,7 @@ import jax.numpy as jnp
 import optax
 
 from dea_mjx import aggregation as agg
+from dea_mjx.config import Config
 from dea_mjx.networks import Actor, EnsembleCritic, sample_action
 
 Params = Any
@@ -69,66 +72,6 @@ class LearnerState:
     rho_opt: optax.OptState
     alpha_opt: optax.OptState
     step: jax.Array  # number of updates applied so far
-
-
-@flax.struct.dataclass
-class LearnerSpec:
-    """Static description of one learner: sizes, rule and hyper-parameters (closed over)."""
-
-    obs_size: int = flax.struct.field(pytree_node=False)
-    action_size: int = flax.struct.field(pytree_node=False)
-    rule: str = flax.struct.field(pytree_node=False, default="dea")
-    ensemble_size: int = flax.struct.field(pytree_node=False, default=2)
-    hidden: tuple = flax.struct.field(pytree_node=False, default=(256, 256))
-    critic_layer_norm: bool = flax.struct.field(pytree_node=False, default=False)
-    gamma: float = flax.struct.field(pytree_node=False, default=0.99)
-    tau: float = flax.struct.field(pytree_node=False, default=0.005)
-    actor_lr: float = flax.struct.field(pytree_node=False, default=3e-4)
-    critic_lr: float = flax.struct.field(pytree_node=False, default=3e-4)
-    alpha_lr: float = flax.struct.field(pytree_node=False, default=3e-4)
-    kappa_lr: float = flax.struct.field(pytree_node=False, default=3e-4)
-    alpha_init: float = flax.struct.field(pytree_node=False, default=1.0)
-    target_entropy: float | None = flax.struct.field(pytree_node=False, default=None)
-    kappa_bar_init: float = flax.struct.field(pytree_node=False, default=-0.8)
-    kappa_init: float = flax.struct.field(pytree_node=False, default=0.0)
-    learn_kappa: bool = flax.struct.field(pytree_node=False, default=True)
-    kappa_critics: str = flax.struct.field(pytree_node=False, default="updated")
-    policy_delay: int = flax.struct.field(pytree_node=False, default=1)
-    redq_subset_size: int = flax.struct.field(pytree_node=False, default=2)
-    # Data parallel (dea_mjx/parallel.py): the mesh axis whose devices each hold a slice of
-    # the minibatch; every gradient and metric is averaged over it, so replicated parameters
-    # stay identical on every device. None: one device.
-    axis_name: str | None = flax.struct.field(pytree_node=False, default=None)
-
-    @property
-    def entropy_target(self) -> float:
-        """H_target, by default −|A| (SAC's heuristic)."""
-        return -float(self.action_size) if self.target_entropy is None else self.target_entropy
-
-
-class Learner(NamedTuple):
-    init: Any  # key -> LearnerState
-    update: Any  # (LearnerState, Batch, key) -> (LearnerState, metrics)
-    actor: Actor
-    critic: EnsembleCritic
-
-
-def _check_spec(spec: LearnerSpec) -> None:
-    if spec.rule not in agg.RULES:
-        raise ValueError(f"rule must be one of {', '.join(agg.RULES)}, got {spec.rule!r}")
-    if spec.ensemble_size < 2:
-        raise ValueError(f"ensemble_size must be >= 2, got {spec.ensemble_size}")
-    if spec.rule == "redq" and not 1 <= spec.redq_subset_size <= spec.ensemble_size:
-        raise ValueError(
-            f"redq_subset_size must be in [1, ensemble_size={spec.ensemble_size}], "
-            f"got {spec.redq_subset_size}"
-        )
-    if spec.kappa_critics not in ("updated", "pre_update"):
-        raise ValueError(
-            f"kappa_critics must be 'updated' or 'pre_update', got {spec.kappa_critics!r}"
-        )
-    if spec.policy_delay < 1:
-        raise ValueError(f"policy_delay must be >= 1, got {spec.policy_delay}")
 
 
 def safe_divide(num: jax.Array, den: jax.Array) -> jax.Array:
@@ -180,174 +123,163 @@ def kappa_loss(
     return directional_loss(value, surrogate), {"kappa/actor_residual": jnp.mean(residual)}
 
 
-def make_learner(spec: LearnerSpec) -> Learner:
-    """Builds ``init`` and ``update`` for one learner; ``update`` works under jit and vmap."""
-    _check_spec(spec)
-    actor = Actor(spec.action_size, spec.hidden)
-    critic = EnsembleCritic(spec.ensemble_size, spec.hidden, spec.critic_layer_norm)
-    actor_tx = optax.adam(spec.actor_lr)
-    critic_tx = optax.adam(spec.critic_lr)
-    alpha_tx = optax.adam(spec.alpha_lr)
-    kappa_tx = optax.adam(spec.kappa_lr)
-    learns_kappa = spec.rule == "dea" and spec.learn_kappa
-    n = spec.ensemble_size
+def critic_loss(critic: EnsembleCritic, params, batch: Batch, y: jax.Array):
+    """Line 6: Σ_i mean_B (Q_i(s, a) − y)², every member on the shared target; aux: Q [N, B]."""
+    q = critic.apply(params, batch.obs, batch.action)
+    assert q.shape == (critic.ensemble_size, batch.obs.shape[0]), q.shape
+    return jnp.sum(jnp.mean((q - y[None]) ** 2, axis=1)), q
+
+
+def actor_loss(actor: Actor, critic: EnsembleCritic, rule: str, actor_params, critic_params,
+               obs: jax.Array, alpha: jax.Array, kappa: jax.Array, key: jax.Array):
+    """Line 10, Eq. 5: −mean_B [Q̃_κ(s, a_φ) − α log π(a_φ|s)]; aux: log π(a_φ|s) [B]."""
+    action, log_prob = sample_action(actor, actor_params, obs, key)
+    q_tilde = agg.actor_reference(rule, critic.apply(critic_params, obs, action), kappa)
+    return jnp.mean(alpha * log_prob - q_tilde), log_prob
+
+
+def alpha_loss(log_alpha: jax.Array, log_prob: jax.Array, entropy_target: float):
+    """Line 11: mean_B log α · (−log π(a_φ|s) − H_target) (automatic entropy tuning)."""
+    gap = jax.lax.stop_gradient(-log_prob - entropy_target)
+    return jnp.mean(log_alpha * gap), None
+
+
+def gradient_step(tx: optax.GradientTransformation, loss_fn, params, opt_state, reduce=lambda g: g):
+    """One optimiser step on ``loss_fn(params) -> (loss, aux)``; ``reduce`` averages the gradient
+    over data-parallel devices. Returns (params, opt_state, loss, aux)."""
+    (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+    updates, opt_state = tx.update(reduce(grads), opt_state, params)
+    return optax.apply_updates(params, updates), opt_state, loss, aux
+
+
+class Learner(NamedTuple):
+    init: Any  # key -> LearnerState
+    update: Any  # (LearnerState, Batch, key) -> (LearnerState, metrics)
+    actor: Actor
+    critic: EnsembleCritic
+
+
+def make_learner(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> Learner:
+    """``init`` and ``update`` for one learner of a validated Config (``algo``, N, widths,
+    step sizes, κ settings); ``update`` works under jit and vmap. ``axis_name``: the
+    data-parallel mesh axis whose devices each hold a slice of the minibatch — every gradient
+    and metric is averaged over it, so replicated parameters stay identical (None: one device)."""
+    actor = Actor(action_size, tuple(cfg.hidden_sizes))
+    critic = EnsembleCritic(cfg.ensemble_size, tuple(cfg.hidden_sizes), cfg.critic_layer_norm)
+    tx = {"actor": optax.adam(cfg.actor_lr), "critic": optax.adam(cfg.critic_lr),
+          "alpha": optax.adam(cfg.alpha_lr), "kappa": optax.adam(cfg.kappa_lr)}
+    entropy_target = -float(action_size) if cfg.target_entropy is None else cfg.target_entropy
+    learns_kappa = cfg.algo == "dea" and cfg.learn_kappa
 
     def all_mean(tree):
         """The mean over the data-parallel devices (every loss here is a batch mean, so the
         mean of the per-device gradients is the gradient on the whole minibatch)."""
-        return tree if spec.axis_name is None else jax.lax.pmean(tree, spec.axis_name)
+        return tree if axis_name is None else jax.lax.pmean(tree, axis_name)
 
     def init(key: jax.Array) -> LearnerState:
         k_actor, k_critic = jax.random.split(key)
-        obs = jnp.zeros((1, spec.obs_size))
-        act = jnp.zeros((1, spec.action_size))
-        actor_params = actor.init(k_actor, obs)
-        critic_params = critic.init(k_critic, obs, act)
-        rho_bar = agg.rho_from_kappa(spec.kappa_bar_init)
-        rho = agg.rho_from_kappa(spec.kappa_init)
-        log_alpha = jnp.log(jnp.asarray(spec.alpha_init, jnp.float32))
+        obs, act = jnp.zeros((1, obs_size)), jnp.zeros((1, action_size))
+        actor_params, critic_params = actor.init(k_actor, obs), critic.init(k_critic, obs, act)
+        rho_bar, rho = agg.rho_from_kappa(cfg.kappa_bar_init), agg.rho_from_kappa(cfg.kappa_init)
+        log_alpha = jnp.log(jnp.asarray(cfg.alpha_init, jnp.float32))
         return LearnerState(
-            actor_params=actor_params,
-            critic_params=critic_params,
+            actor_params=actor_params, critic_params=critic_params,
             target_params=critic_params,  # θ̄_i ← θ_i (Alg. 1, line 1)
-            rho_bar=rho_bar,
-            rho=rho,
-            log_alpha=log_alpha,
-            actor_opt=actor_tx.init(actor_params),
-            critic_opt=critic_tx.init(critic_params),
-            rho_bar_opt=kappa_tx.init(rho_bar),
-            rho_opt=kappa_tx.init(rho),
-            alpha_opt=alpha_tx.init(log_alpha),
-            step=jnp.zeros((), jnp.int32),
-        )
+            rho_bar=rho_bar, rho=rho, log_alpha=log_alpha,
+            actor_opt=tx["actor"].init(actor_params), critic_opt=tx["critic"].init(critic_params),
+            rho_bar_opt=tx["kappa"].init(rho_bar), rho_opt=tx["kappa"].init(rho),
+            alpha_opt=tx["alpha"].init(log_alpha), step=jnp.zeros((), jnp.int32))
 
-    def critic_values(params, obs, action) -> jax.Array:
-        q = critic.apply(params, obs, action)
-        assert q.shape == (n, obs.shape[0]), q.shape
-        return q
+    def critic_step(state: LearnerState, batch: Batch, target: Target):
+        """Lines 6-7: the critics regress onto y_κ̄, then the targets follow by Polyak averaging."""
+        critic_params, critic_opt, loss, q_sa = gradient_step(
+            tx["critic"], lambda p: critic_loss(critic, p, batch, target.y),
+            state.critic_params, state.critic_opt, all_mean)
+        target_params = optax.incremental_update(critic_params, state.target_params, cfg.tau)
+        metrics = {"critic/loss": loss, "critic/q_mean": jnp.mean(q_sa),
+                   "critic/target_mean": jnp.mean(target.y),
+                   "ensemble/disagreement": jnp.mean(agg.disagreement(q_sa)),
+                   "ensemble/target_disagreement": jnp.mean(agg.disagreement(target.q_next))}
+        state = state.replace(critic_params=critic_params, critic_opt=critic_opt, target_params=target_params)
+        return state, q_sa, metrics
+
+    def kappa_steps(state: LearnerState, batch: Batch, target: Target, q_sa: jax.Array):
+        """Lines 8-9 (DEA): κ̄ by Eq. 6, then κ by Eq. 7 against the y that the new κ̄ gives.
+        ``kappa_critics="updated"`` reads the critics and targets after lines 6-7."""
+        if cfg.kappa_critics == "updated":
+            q_sa = critic.apply(state.critic_params, batch.obs, batch.action)
+            q_next = critic.apply(state.target_params, batch.next_obs, target.next_action)
+        else:
+            q_next = target.q_next
+        q_sa, q_next = jax.lax.stop_gradient(q_sa), jax.lax.stop_gradient(q_next)
+        m_bar, d_bar = jnp.mean(q_next, axis=0), agg.disagreement(q_next)
+        m, d = jnp.mean(q_sa, axis=0), agg.disagreement(q_sa)
+        q_tilde = m + agg.kappa_from_rho(state.rho) * d
+        rho_bar, rho_bar_opt, kb_loss, kb_info = gradient_step(
+            tx["kappa"], lambda r: kappa_bar_loss(r, q_tilde, target.base, m_bar, d_bar, target.discount),
+            state.rho_bar, state.rho_bar_opt, all_mean)
+        y_new = target.base + target.discount * (m_bar + agg.kappa_from_rho(rho_bar) * d_bar)
+        rho, rho_opt, k_loss, k_info = gradient_step(
+            tx["kappa"], lambda r: kappa_loss(r, m, d, y_new), state.rho, state.rho_opt, all_mean)
+        state = state.replace(rho_bar=rho_bar, rho_bar_opt=rho_bar_opt, rho=rho, rho_opt=rho_opt)
+        return state, {"kappa/bar_loss": kb_loss, "kappa/actor_loss": k_loss, **kb_info, **k_info}
+
+    def policy_step(state: LearnerState, obs: jax.Array, key: jax.Array):
+        """Lines 10-11: the actor ascends Q̃_κ − α log π, then α tracks the entropy target."""
+        actor_params, actor_opt, a_loss, log_prob = gradient_step(
+            tx["actor"], lambda p: actor_loss(actor, critic, cfg.algo, p, state.critic_params, obs,
+                                              jnp.exp(state.log_alpha), agg.kappa_from_rho(state.rho), key),
+            state.actor_params, state.actor_opt, all_mean)
+        log_alpha, alpha_opt, _, _ = gradient_step(
+            tx["alpha"], lambda la: alpha_loss(la, log_prob, entropy_target),
+            state.log_alpha, state.alpha_opt, all_mean)
+        state = state.replace(actor_params=actor_params, actor_opt=actor_opt,
+                              log_alpha=log_alpha, alpha_opt=alpha_opt)
+        return state, {"actor/loss": a_loss, "actor/entropy": -jnp.mean(log_prob)}
+
+    def skip_policy(state: LearnerState, obs, key):
+        return state, {"actor/loss": jnp.zeros(()), "actor/entropy": jnp.zeros(())}
 
     def update(state: LearnerState, batch: Batch, key: jax.Array):
         k_next, k_subset, k_actor = jax.random.split(key, 3)
-        alpha = jnp.exp(state.log_alpha)
-        kappa_bar = agg.kappa_from_rho(state.rho_bar)
-        discount = spec.gamma * (1.0 - batch.terminated)
-        subset = agg.random_subset_mask(k_subset, n, min(spec.redq_subset_size, n))
-
-        # Line 5: a' ~ π(·|s'), drawn once and shared by every use of y in this update.
-        next_action, next_log_prob = sample_action(actor, state.actor_params, batch.next_obs, k_next)
-        bootstrap_base = batch.reward - discount * alpha * next_log_prob
-
-        def target_value(target_params, kappa_bar):
-            q_next = critic_values(target_params, batch.next_obs, next_action)
-            q_bar = agg.target_reference(spec.rule, q_next, kappa_bar, subset)
-            return jax.lax.stop_gradient(bootstrap_base + discount * q_bar), q_next
-
-        y, q_next = target_value(state.target_params, kappa_bar)
-
-        # Line 6: every critic regresses onto the shared target y_κ̄.
-        def critic_loss(params):
-            q = critic_values(params, batch.obs, batch.action)
-            loss = jnp.sum(jnp.mean((q - y[None]) ** 2, axis=1))
-            return loss, q
-
-        (c_loss, q_sa), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic_params)
-        c_grads = all_mean(c_grads)
-        c_updates, critic_opt = critic_tx.update(c_grads, state.critic_opt, state.critic_params)
-        critic_params = optax.apply_updates(state.critic_params, c_updates)
-
-        # Line 7: Polyak averaging of the targets.
-        target_params = optax.incremental_update(critic_params, state.target_params, spec.tau)
-
-        metrics = {
-            "critic/loss": c_loss,
-            "critic/q_mean": jnp.mean(q_sa),
-            "critic/target_mean": jnp.mean(y),
-            "ensemble/disagreement": jnp.mean(agg.disagreement(q_sa)),
-            "ensemble/target_disagreement": jnp.mean(agg.disagreement(q_next)),
-        }
-
-        # Lines 8-9: the directional parameters (DEA only).
-        rho_bar, rho = state.rho_bar, state.rho
-        rho_bar_opt, rho_opt = state.rho_bar_opt, state.rho_opt
+        target = bootstrap_target(actor, critic, cfg, state, batch, k_next, k_subset)
+        state, q_sa, metrics = critic_step(state, batch, target)
         if learns_kappa:
-            if spec.kappa_critics == "updated":
-                q_sa_k = jax.lax.stop_gradient(critic_values(critic_params, batch.obs, batch.action))
-                q_next_k = critic_values(target_params, batch.next_obs, next_action)
-            else:
-                q_sa_k, q_next_k = jax.lax.stop_gradient(q_sa), q_next
-            q_next_k = jax.lax.stop_gradient(q_next_k)
-            m_bar, d_bar = jnp.mean(q_next_k, axis=0), agg.disagreement(q_next_k)
-            m, d = jnp.mean(q_sa_k, axis=0), agg.disagreement(q_sa_k)
-            q_tilde = m + agg.kappa_from_rho(rho) * d
-
-            (kb_loss, kb_info), kb_grad = jax.value_and_grad(kappa_bar_loss, has_aux=True)(
-                rho_bar, q_tilde, bootstrap_base, m_bar, d_bar, discount
-            )
-            kb_update, rho_bar_opt = kappa_tx.update(all_mean(kb_grad), rho_bar_opt, rho_bar)
-            rho_bar = optax.apply_updates(rho_bar, kb_update)
-
-            # Line 9 sees the κ̄ line 8 just produced.
-            y_new = bootstrap_base + discount * (m_bar + agg.kappa_from_rho(rho_bar) * d_bar)
-            (k_loss, k_info), k_grad = jax.value_and_grad(kappa_loss, has_aux=True)(rho, m, d, y_new)
-            k_update, rho_opt = kappa_tx.update(all_mean(k_grad), rho_opt, rho)
-            rho = optax.apply_updates(rho, k_update)
-            metrics |= {"kappa/bar_loss": kb_loss, "kappa/actor_loss": k_loss, **kb_info, **k_info}
-        kappa = agg.kappa_from_rho(rho)
-
-        # Lines 10-11: actor and temperature, every `policy_delay` updates.
-        def actor_loss(actor_params):
-            action, log_prob = sample_action(actor, actor_params, batch.obs, k_actor)
-            q_pi = critic_values(critic_params, batch.obs, action)
-            q_tilde = agg.actor_reference(spec.rule, q_pi, kappa)
-            return jnp.mean(alpha * log_prob - q_tilde), log_prob
-
-        def policy_step(_):
-            (a_loss, log_prob), a_grads = jax.value_and_grad(actor_loss, has_aux=True)(
-                state.actor_params
-            )
-            a_updates, actor_opt = actor_tx.update(all_mean(a_grads), state.actor_opt, state.actor_params)
-            actor_params = optax.apply_updates(state.actor_params, a_updates)
-            entropy_gap = jax.lax.stop_gradient(-log_prob - spec.entropy_target)
-
-            def alpha_loss(log_alpha):
-                return jnp.mean(log_alpha * entropy_gap)
-
-            al_grad = all_mean(jax.grad(alpha_loss)(state.log_alpha))
-            al_update, alpha_opt = alpha_tx.update(al_grad, state.alpha_opt, state.log_alpha)
-            log_alpha = optax.apply_updates(state.log_alpha, al_update)
-            return actor_params, actor_opt, log_alpha, alpha_opt, a_loss, -jnp.mean(log_prob)
-
-        def skip_policy(_):
-            return (state.actor_params, state.actor_opt, state.log_alpha, state.alpha_opt,
-                    jnp.zeros(()), jnp.zeros(()))
-
-        if spec.policy_delay == 1:
-            policy_out = policy_step(None)
-        else:
-            policy_out = jax.lax.cond(state.step % spec.policy_delay == 0, policy_step, skip_policy, None)
-        actor_params, actor_opt, log_alpha, alpha_opt, a_loss, entropy = policy_out
-
-        new_state = LearnerState(
-            actor_params=actor_params,
-            critic_params=critic_params,
-            target_params=target_params,
-            rho_bar=rho_bar,
-            rho=rho,
-            log_alpha=log_alpha,
-            actor_opt=actor_opt,
-            critic_opt=critic_opt,
-            rho_bar_opt=rho_bar_opt,
-            rho_opt=rho_opt,
-            alpha_opt=alpha_opt,
-            step=state.step + 1,
-        )
-        metrics |= {
-            "actor/loss": a_loss,
-            "actor/entropy": entropy,
-            "alpha/value": jnp.exp(log_alpha),
-            "kappa/bar": agg.kappa_from_rho(rho_bar),
-            "kappa/actor": kappa,
-        }
-        return new_state, all_mean(metrics)
+            state, kappa_metrics = kappa_steps(state, batch, target, q_sa)
+            metrics |= kappa_metrics
+        if cfg.policy_delay == 1:
+            state, policy_metrics = policy_step(state, batch.obs, k_actor)
+        else:  # actor and α every k-th update (REDQ's reference uses k = UTD)
+            state, policy_metrics = jax.lax.cond(state.step % cfg.policy_delay == 0, policy_step,
+                                                 skip_policy, state, batch.obs, k_actor)
+        state = state.replace(step=state.step + 1)
+        metrics |= policy_metrics | {"alpha/value": jnp.exp(state.log_alpha),
+                                     "kappa/bar": agg.kappa_from_rho(state.rho_bar),
+                                     "kappa/actor": agg.kappa_from_rho(state.rho)}
+        return state, all_mean(metrics)
 
     return Learner(init=init, update=update, actor=actor, critic=critic)
+
+
+class Target(NamedTuple):
+    """Line 5's shared bootstrap: y_κ̄ = base + discount · Q̄(s', a'), a' ~ π(·|s') drawn once."""
+
+    y: jax.Array  # [B] the critic target y_κ̄
+    base: jax.Array  # [B] r − γ (1 − d) α log π(a'|s')
+    discount: jax.Array  # [B] γ (1 − d)
+    next_action: jax.Array  # [B, act] a'
+    q_next: jax.Array  # [N, B] Q̄_i(s', a')
+
+
+def bootstrap_target(actor: Actor, critic: EnsembleCritic, cfg: Config, state: LearnerState,
+                     batch: Batch, k_next: jax.Array, k_subset: jax.Array) -> Target:
+    """The target of line 6 with the rule's reference Q̄ (min, subset min or m̄ + κ̄ δ̄)."""
+    n = cfg.ensemble_size
+    discount = cfg.gamma * (1.0 - batch.terminated)
+    next_action, next_log_prob = sample_action(actor, state.actor_params, batch.next_obs, k_next)
+    base = batch.reward - discount * jnp.exp(state.log_alpha) * next_log_prob
+    q_next = critic.apply(state.target_params, batch.next_obs, next_action)
+    subset = agg.random_subset_mask(k_subset, n, min(cfg.redq_subset_size, n))
+    q_bar = agg.target_reference(cfg.algo, q_next, agg.kappa_from_rho(state.rho_bar), subset)
+    y = jax.lax.stop_gradient(base + discount * q_bar)
+    return Target(y, jax.lax.stop_gradient(base), discount, next_action, jax.lax.stop_gradient(q_next))

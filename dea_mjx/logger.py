@@ -128,22 +128,26 @@ def _clock(seconds: float) -> str:
 
 
 class _Heartbeat:
-    """Says ``still <what> (N s)`` when nothing was said for ``quiet_s`` seconds."""
+    """Says ``still <what>`` when nothing was said for ``quiet_s`` seconds, then waits twice as
+    long before it speaks again (a long chunk is not a flood of lines)."""
 
     def __init__(self, say, quiet_s: float):
-        self.what, self._say, self._quiet = "starting", say, quiet_s
+        self.what, self._say, self._base = "starting", say, quiet_s
+        self._quiet = quiet_s
         self._last = self._began = time.time()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
     def touch(self) -> None:
-        self._last = time.time()
+        self._last, self._quiet = time.time(), self._base
 
     def _run(self) -> None:
-        while not self._stop.wait(1.0):
+        while not self._stop.wait(min(1.0, self._base / 2)):
             if time.time() - self._last >= self._quiet:
+                quiet = self._quiet * 2
                 self._say(f"[{_clock(time.time() - self._began)}] still {self.what} ...")
+                self._last, self._quiet = time.time(), quiet
 
     def stop(self) -> None:
         self._stop.set()

@@ -24,18 +24,15 @@ class StopRequested(RuntimeError):
 # ---------------------------------------------------------------- memory preflight
 
 def estimate_bytes(cfg: Config, obs_size: int, action_size: int) -> dict:
-    """Replay and model bytes for the whole run (all seeds), before anything is allocated."""
-    row = 4 * (2 * obs_size + action_size + 2)  # obs, next_obs, action, reward, terminated (f32)
-    replay = cfg.seeds * cfg.buffer_size * row
+    """Replay and learner-state bytes for the whole run (all seeds), read from the shapes the
+    buffer and the learner would allocate (``jax.eval_shape``: nothing is allocated)."""
+    from dea_mjx.learner import make_learner
+    from dea_mjx.train import example_row
 
-    def mlp(inputs, outputs):
-        sizes = [inputs, *cfg.hidden_sizes, outputs]
-        return sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:]))
-
-    critic = cfg.ensemble_size * mlp(obs_size + action_size, 1)
-    actor = mlp(obs_size, 2 * action_size)
-    # critic: params, targets, two Adam moments; actor: params and two Adam moments.
-    model = cfg.seeds * 4 * (4 * critic + 3 * actor)
+    row = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(example_row(obs_size, action_size)))
+    learner = jax.eval_shape(make_learner(cfg, obs_size, action_size).init, jax.random.PRNGKey(0))
+    model = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(learner))
+    replay, model = cfg.seeds * cfg.buffer_size * row, cfg.seeds * model
     return {"replay": replay, "model": model, "total": replay + model}
 
 

@@ -31,7 +31,7 @@ from brax.training.acme import running_statistics
 
 from dea_mjx import buffer
 from dea_mjx.config import Config
-from dea_mjx.learner import Batch, LearnerSpec, LearnerState, make_learner
+from dea_mjx.learner import Batch, LearnerState, make_learner
 from dea_mjx.networks import deterministic_action, sample_action
 
 
@@ -46,20 +46,7 @@ class TrainState:
     env_steps: jax.Array  # env steps taken by this seed
 
 
-def learner_spec(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> LearnerSpec:
-    return LearnerSpec(
-        obs_size=obs_size, action_size=action_size, rule=cfg.algo,
-        ensemble_size=cfg.ensemble_size, hidden=tuple(cfg.hidden_sizes),
-        critic_layer_norm=cfg.critic_layer_norm, gamma=cfg.gamma, tau=cfg.tau,
-        actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr, alpha_lr=cfg.alpha_lr,
-        kappa_lr=cfg.kappa_lr, alpha_init=cfg.alpha_init, target_entropy=cfg.target_entropy,
-        kappa_bar_init=cfg.kappa_bar_init, kappa_init=cfg.kappa_init, learn_kappa=cfg.learn_kappa,
-        kappa_critics=cfg.kappa_critics, policy_delay=cfg.policy_delay,
-        redq_subset_size=cfg.redq_subset_size, axis_name=axis_name,
-    )
-
-
-def _example_row(obs_size: int, action_size: int) -> Batch:
+def example_row(obs_size: int, action_size: int) -> Batch:
     f32 = jnp.float32
     return Batch(obs=jnp.zeros((obs_size,), f32), action=jnp.zeros((action_size,), f32),
                  reward=jnp.zeros((), f32), next_obs=jnp.zeros((obs_size,), f32),
@@ -77,7 +64,7 @@ class Core(NamedTuple):
 
 def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> Core:
     """``axis_name``: the data-parallel mesh axis (see dea_mjx/parallel.py), None on one device."""
-    learner = make_learner(learner_spec(cfg, obs_size, action_size, axis_name))
+    learner = make_learner(cfg, obs_size, action_size, axis_name)
     updates, batch_size = cfg.updates_per_step, cfg.batch_size
 
     def normalize(stats, obs):
@@ -89,7 +76,7 @@ def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | Non
                  if cfg.normalize_obs else jnp.zeros(()))
         return TrainState(
             learner=learner.init(k_learner),
-            replay=buffer.init(cfg.buffer_size, _example_row(obs_size, action_size)),
+            replay=buffer.init(cfg.buffer_size, example_row(obs_size, action_size)),
             env=env_state, obs=obs, obs_stats=stats, key=k_run,
             env_steps=jnp.zeros((), jnp.int32),
         )

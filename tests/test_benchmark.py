@@ -12,12 +12,14 @@ def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
     report = json.loads(out.read_text())
     assert report["device"]["platform"] == "cpu" and report["device"]["jax"]
     rows = {r["kind"]: r for r in report["results"]}
-    assert set(rows) == {"env_only", "dea", "brax"}
-    for kind in ("env_only", "dea", "brax"):
+    assert set(rows) == {"env_only", "dea", "sac", "brax"}
+    for kind in ("env_only", "dea", "sac", "brax"):
         assert rows[kind]["env"] == "cartpole-balance" and rows[kind]["parallel_envs"] == 2
         assert rows[kind]["env_steps_per_s"] > 0
-    dea, brax = rows["dea"], rows["brax"]
-    assert dea["ensemble_size"] == 10 and brax["ensemble_size"] == 2
+    dea, sac, brax = rows["dea"], rows["sac"], rows["brax"]
+    assert dea["ensemble_size"] == 10 and sac["ensemble_size"] == brax["ensemble_size"] == 2
     assert dea["compile_s"] > 0 and dea["updates_per_s"] > 0 and dea["replay_bytes"] > 0
     assert dea["ours_over_env_only"] == dea["env_steps_per_s"] / rows["env_only"]["env_steps_per_s"]
-    assert brax["dea_over_brax"] == dea["env_steps_per_s"] / brax["env_steps_per_s"]
+    assert brax["ours_n2_over_brax"] == sac["env_steps_per_s"] / brax["env_steps_per_s"]  # like for like
+    assert dea["updates_per_s_total"] == dea["updates_per_s"]  # one seed
+    assert report["total_s"] > 0

@@ -81,6 +81,7 @@ def test_a_resume_refuses_keys_that_change_the_run_and_needs_a_run(tmp_path, cap
     assert not (tmp_path / "none").exists()  # a refused resume leaves no folder behind
     out = tmp_path / "run"
     train(load_config(TINY + ["total_steps=96", f"out_dir={out}"]))
+    capsys.readouterr()
     assert main(["resume=true", f"out_dir={out}", "batch_size=64"]) == 2
     err = capsys.readouterr().err.strip()
     assert "cannot change batch_size: 32 -> 64" in err and "\n" not in err

@@ -7,12 +7,8 @@ import pytest
 from conftest import random_batch
 
 from dea_mjx import aggregation as agg
-from dea_mjx.learner import (
-    LearnerSpec,
-    kappa_bar_loss,
-    kappa_loss,
-    make_learner,
-)
+from dea_mjx.config import Config
+from dea_mjx.learner import kappa_bar_loss, kappa_loss, make_learner
 
 GAMMA = 0.99
 
@@ -84,8 +80,8 @@ def test_kappa_gradient_is_the_closed_form_and_finite_at_zero_disagreement():
 
 def test_zero_disagreement_update_is_finite():
     """Identical members (all δ = 0) must still give a finite DEA update."""
-    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=3, hidden=(16, 16))
-    learner = make_learner(spec)
+    spec = Config(ensemble_size=3, hidden_sizes=(16, 16))
+    learner = make_learner(spec, 5, 2)
     state = learner.init(jax.random.PRNGKey(0))
     same = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], x.shape), state.critic_params)
     state = state.replace(critic_params=same, target_params=same)
@@ -96,8 +92,8 @@ def test_zero_disagreement_update_is_finite():
 
 
 def _update(rule, batch, key, **kw):
-    spec = LearnerSpec(obs_size=5, action_size=2, rule=rule, ensemble_size=2, hidden=(32, 32), **kw)
-    learner = make_learner(spec)
+    spec = Config(algo=rule, ensemble_size=2, hidden_sizes=(32, 32), **kw)
+    learner = make_learner(spec, 5, 2)
     state = learner.init(jax.random.PRNGKey(0))
     return learner.update(state, batch, key)
 
@@ -133,8 +129,8 @@ def test_frozen_kappa_stays_put(batch):
 
 
 def test_redq_target_subset_changes_between_updates(batch):
-    spec = LearnerSpec(obs_size=5, action_size=2, rule="redq", ensemble_size=10, hidden=(16, 16))
-    learner = make_learner(spec)
+    spec = Config(algo="redq", ensemble_size=10, hidden_sizes=(16, 16))
+    learner = make_learner(spec, 5, 2)
     state = learner.init(jax.random.PRNGKey(0))
     targets = {float(learner.update(state, batch, jax.random.PRNGKey(i))[1]["critic/target_mean"]) for i in range(8)}
     assert len(targets) > 1  # a different S (and a') per update key
@@ -142,8 +138,8 @@ def test_redq_target_subset_changes_between_updates(batch):
 
 @pytest.mark.parametrize("n", [2, 10])
 def test_update_traces_once_and_members_differ(n, batch):
-    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=n, hidden=(32, 32))
-    learner = make_learner(spec)
+    spec = Config(ensemble_size=n, hidden_sizes=(32, 32))
+    learner = make_learner(spec, 5, 2)
     state = learner.init(jax.random.PRNGKey(0))
     kernel = state.critic_params["params"]["members"]["MLP_0"]["Dense_0"]["kernel"]
     assert kernel.shape[0] == n
@@ -165,8 +161,8 @@ def test_update_traces_once_and_members_differ(n, batch):
 
 
 def test_policy_delay_updates_actor_every_kth_step(batch):
-    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=2, hidden=(16,), policy_delay=3)
-    learner = make_learner(spec)
+    spec = Config(ensemble_size=2, hidden_sizes=(16,), policy_delay=3)
+    learner = make_learner(spec, 5, 2)
     state = learner.init(jax.random.PRNGKey(0))
     update = jax.jit(learner.update)
     changed = []
@@ -180,8 +176,8 @@ def test_policy_delay_updates_actor_every_kth_step(batch):
 
 def test_learning_sanity_on_fixed_dataset():
     """A few hundred updates: the critic loss falls and κ̄ (κ) move down (up) as sign(Q̃ − y) < 0 dictates."""
-    spec = LearnerSpec(obs_size=5, action_size=2, ensemble_size=5, hidden=(64, 64), kappa_lr=1e-2)
-    learner = make_learner(spec)
+    spec = Config(ensemble_size=5, hidden_sizes=(64, 64), kappa_lr=1e-2)
+    learner = make_learner(spec, 5, 2)
     state = learner.init(jax.random.PRNGKey(0))
     data = random_batch(jax.random.PRNGKey(1), batch_size=256, terminal_rate=0.0)
     data = data._replace(reward=1.0 + 0.1 * data.reward)  # positive rewards: y above Q̃ early on

@@ -106,12 +106,13 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
 
     first, times = timed(call, repeats)
     med = statistics.median(times)
-    return {"kind": "dea", "mode": "massive", "env": env_name, "parallel_envs": envs,
+    return {"kind": cfg.algo, "mode": "massive", "env": env_name, "parallel_envs": envs,
             "ensemble_size": cfg.ensemble_size, "updates_per_step": cfg.updates_per_step,
             "batch_size": cfg.batch_size, "seeds": cfg.seeds, "overrides": list(overrides),
             "compile_s": first - med, "chunk_s": med,
             "env_steps_per_s": envs * iterations / med,  # per seed
             "updates_per_s": cfg.updates_per_step * iterations / med,  # per seed
+            "updates_per_s_total": cfg.seeds * cfg.updates_per_step * iterations / med,
             "replay_bytes": buffer.nbytes(jax.tree.map(lambda x: x[0], box["state"].replay)),
             "peak_device_bytes": peak_bytes()}
 
@@ -146,7 +147,7 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
 
     first, times = timed(call, repeats)
     med = statistics.median(times)
-    return {"kind": "dea", "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
+    return {"kind": cfg.algo, "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
             "seeds": seeds, "batch_size": batch, "compile_s": first - med, "chunk_s": med,
             "updates_per_s_per_seed": updates * steps / med,
             "updates_per_s_total": seeds * updates * steps / med}
@@ -167,8 +168,13 @@ def shim_brax_replication() -> None:
 
 
 def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: int,
-                   min_replay: int = 8192) -> dict:
-    """The peer: ``brax.training.agents.sac`` (2 critics) on the same task, envs, batch, U."""
+                   min_replay: int = 8192, like_ours: bool = False) -> dict:
+    """The peer: ``brax.training.agents.sac`` (2 critics) on the same task, envs, batch, U.
+    ``like_ours``: also our massive preset's learner settings (obs normalisation, LayerNorm
+    critic, Adam 3e-4, γ 0.99), so the pair differs only in the code."""
+    import functools
+
+    from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
 
     from envs import get_task
@@ -183,6 +189,10 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
         reports.append((step, time.perf_counter() - start, dict(metrics)))
 
     extra = {}
+    if like_ours:
+        extra |= dict(normalize_observations=True, learning_rate=3e-4, discounting=0.99,
+                      network_factory=functools.partial(sac_networks.make_sac_networks,
+                                                        q_network_layer_norm=True))
     if task.playground_name is not None:  # Playground envs need Playground's Brax wrapper
         from mujoco_playground import wrapper
 
@@ -192,7 +202,7 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
                    batch_size=batch, grad_updates_per_step=updates, min_replay_size=min_replay,
                    max_replay_size=1_000_000, num_evals=4, progress_fn=progress, seed=0)
     sps = [float(m["training/sps"]) for _, _, m in reports if "training/sps" in m]
-    return {"kind": "brax", "mode": "massive", "env": env_name, "parallel_envs": envs,
+    return {"kind": "brax", "mode": "massive", "env": env_name, "parallel_envs": envs, "like_ours": like_ours,
             "ensemble_size": 2, "updates_per_step": updates, "batch_size": batch,
             "compile_s": reports[1][1] - reports[0][1] if len(reports) > 1 else float("nan"),
             "env_steps_per_s": statistics.median(sps) if sps else float("nan"),
@@ -201,16 +211,20 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
 
 
 def markdown(results: list[dict]) -> str:
-    lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s | updates/s | compile s | peak MiB |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
+             "| updates/s total | compile s | peak MiB |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         peak = r.get("peak_device_bytes")
         ups = r.get("updates_per_s", r.get("updates_per_s_per_seed"))
-        lines.append("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1f} | {} |".format(
-            r["kind"], r.get("mode", "-"), r.get("env", "-"), r.get("parallel_envs", 1),
+        total = r.get("updates_per_s_total", ups)
+        lines.append("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1f} | {} |".format(
+            r["kind"] + (" (like ours)" if r.get("like_ours") else ""), r.get("mode", "-"),
+            r.get("env", "-"), r.get("parallel_envs", 1),
             r.get("ensemble_size", "-"), r.get("updates_per_step", "-"), r.get("seeds", 1),
             f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "-",
-            f"{ups:,.0f}" if ups else "-", r["compile_s"], f"{peak / 2**20:,.0f}" if peak else "-"))
+            f"{ups:,.0f}" if ups else "-", f"{total:,.0f}" if total else "-",
+            r["compile_s"], f"{peak / 2**20:,.0f}" if peak else "-"))
     return "\n".join(lines)
 
 
@@ -220,14 +234,16 @@ def main(argv=None) -> int:
     parser.add_argument("--envs", default="ant,cheetah-run,humanoid-run")
     parser.add_argument("--parallel", help="comma list of envs per seed (default 256,1024,4096; --quick 2,8)")
     parser.add_argument("--modes", default="massive,peer,faithful",
-                        help="comma list of: massive (ours + env_only), peer (Brax SAC), faithful, "
-                             "preset (regime=massive as trained, --seeds vmapped seeds)")
+                        help="comma list of: massive (ours + env_only), peer (Brax SAC beside ours "
+                             "at N = 2), faithful, preset (regime=massive as trained, --seeds vmapped "
+                             "seeds), pair (Brax SAC and ours, both with our massive preset's "
+                             "learner settings, U = 8, batch 512)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
 
-    results = []
+    results, began = [], time.perf_counter()
     if args.quick:
         envs, parallel, iters, repeats, steps = ["cartpole-balance"], [2, 8], 20, 3, 10
         faithful = [(2, 1, 1), (10, 20, 1), (10, 20, 2)]
@@ -247,14 +263,28 @@ def main(argv=None) -> int:
             results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
             print(json.dumps(results[-1]), flush=True)
     for name in envs if "peer" in modes else []:
+        for n in parallel:  # like next to like: ours with Brax SAC's 2 critics and min rule
+            prefill = 256 if args.quick else 8192
+            results.append(bench_massive(name, n, iters, repeats, (
+                "algo=sac", "ensemble_size=2", "updates_per_step=1", "batch_size=256",
+                f"buffer_size={100_000 if args.quick else 1_000_000}")))
+            print(json.dumps(results[-1]), flush=True)
+            results.append(bench_brax_sac(name, n, 1, 256, 40 * n + prefill if args.quick else 1_000_000, prefill))
+            results[-1]["ours_n2_over_brax"] = results[-2]["env_steps_per_s"] / results[-1]["env_steps_per_s"]
+            print(json.dumps(results[-1]), flush=True)
+    for name in envs if "pair" in modes else []:  # our massive preset's settings on both sides
         for n in parallel:
             prefill = 256 if args.quick else 8192
-            results.append(bench_brax_sac(name, n, 1, 256, 40 * n + prefill if args.quick else 1_000_000, prefill))
-            print(json.dumps(results[-1]), flush=True)
-            ours = [r for r in results if r["kind"] == "dea" and r.get("env") == name
-                    and r.get("parallel_envs") == n]
-            if ours:
-                results[-1]["dea_over_brax"] = ours[-1]["env_steps_per_s"] / results[-1]["env_steps_per_s"]
+            steps_brax = 8 * n + prefill if args.quick else 1_000_000
+            brax = bench_brax_sac(name, n, 8, 512, steps_brax, prefill, like_ours=True)
+            for algo, ensemble in (("sac", 2), ("dea", 10)):
+                results.append(bench_massive(name, n, max(iters // 4, 2), repeats, (
+                    "regime=massive", f"algo={algo}", f"ensemble_size={ensemble}",
+                    f"buffer_size={100_000 if args.quick else 1_000_000}")))
+                results[-1]["over_brax"] = results[-1]["env_steps_per_s"] / brax["env_steps_per_s"]
+                print(json.dumps(results[-1]), flush=True)
+            results.append(brax)
+            print(json.dumps(brax), flush=True)
     for name in envs if "preset" in modes else []:  # the massive preset as trained, 1..S seeds
         for n in parallel:
             for seeds in [int(x) for x in args.seeds.split(",")]:
@@ -265,10 +295,11 @@ def main(argv=None) -> int:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)
     report = {"device": device_info(), "date": time.strftime("%Y-%m-%d"), "argv": sys.argv[1:],
-              "results": results}
+              "results": results, "total_s": time.perf_counter() - began}
     if args.out:
         args.out.write_text(json.dumps(report, indent=2))
     print(markdown(results))
+    print(f"benchmark: {len(results)} rows in {report['total_s']:.0f} s on {device_info()['device']}")
     return 0
 
 
