@@ -1,5 +1,8 @@
-"""`python -m envs`: print the task table."""
+"""`python -m envs`: the curated task table; `python -m envs --all`: every task the installed
+packages offer, each built once to read its sizes (a minute or two)."""
 
-from envs.tasks import table
+import sys
 
-print(table())
+from envs.tasks import all_table, table
+
+print(all_table() if "--all" in sys.argv[1:] else table())

@@ -6,6 +6,7 @@ the real builders, so the table (``python -m envs``) stays honest without buildi
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 
 BACKENDS = ("mjx", "host")
@@ -81,9 +82,18 @@ class TaskError(ValueError):
 
 
 def get_task(name: str) -> Task:
-    if name not in TASKS:
-        raise TaskError(f"unknown env {name!r}; choose one of: {', '.join(TASKS)}")
-    return TASKS[name]
+    """A curated task, else any task an installed package offers (``envs.catalogue``)."""
+    if name in TASKS:
+        return TASKS[name]
+    from envs import catalogue
+
+    task = catalogue.describe(name)
+    if task is None:
+        known = list(TASKS) + [n for n in catalogue.names() if n not in TASKS]
+        close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+        hint = f"did you mean {', '.join(close)}? " if close else ""
+        raise TaskError(f"unknown env {name!r}; {hint}python -m envs --all lists every task")
+    return task
 
 
 def resolve_backend(task: Task, backend: str | None) -> str:
@@ -99,11 +109,27 @@ def resolve_backend(task: Task, backend: str | None) -> str:
     return backend
 
 
-def table() -> str:
+def table(tasks=None) -> str:
     """The task table as aligned text (``python -m envs``)."""
     rows = [("name", "backends", "obs", "act", "episode", "source")]
-    for t in TASKS.values():
+    for t in (tasks if tasks is not None else TASKS.values()):
         rows.append((t.name, ",".join(t.backends), str(t.obs_size), str(t.action_size),
                      f"{t.episode_length}x{t.action_repeat}", t.source))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+
+
+def all_table() -> str:
+    """Every task by name (``python -m envs --all``): the curated ones, then the catalogue's,
+    each described from its own env; one that fails to build is listed with its error."""
+    from envs import catalogue
+
+    tasks, failed = list(TASKS.values()), []
+    for name in catalogue.names():
+        if name in TASKS:
+            continue
+        try:
+            tasks.append(catalogue.describe(name))
+        except Exception as err:  # an upstream env that does not build here: say so, go on
+            failed.append(f"{name}: not available ({type(err).__name__}: {str(err).splitlines()[0][:80]})")
+    return "\n".join([table(tasks), *failed])

@@ -9,7 +9,7 @@ from envs.host import flatten_observation, rescale
 
 
 def test_unknown_task_and_backend_errors_list_choices():
-    with pytest.raises(TaskError, match="unknown env 'hoper-v5'; choose one of: Ant-v5"):
+    with pytest.raises(TaskError, match="unknown env 'hoper-v5'; did you mean Hopper-v5"):
         get_task("hoper-v5")
     with pytest.raises(TaskError, match="has no 'mjx' backend; it supports: host"):
         resolve_backend(get_task("Hopper-v5"), "mjx")
@@ -127,3 +127,29 @@ def test_mjx_step_traces_once_in_scan_with_two_envs(name):
     # Where it did not, s' is the obs we act on next.
     t, i = np.argwhere(~finished)[0]
     np.testing.assert_array_equal(steps.next_obs[t, i], steps.obs[t, i])
+
+
+@pytest.mark.parametrize("name, backends, obs, act, length", [
+    ("InvertedDoublePendulum-v5", ("host",), 9, 1, 1000),
+    ("Reacher-v5", ("host",), 10, 2, 50),
+    ("finger-spin", ("mjx", "host"), 9, 2, 1000),
+    ("ball_in_cup-catch", ("mjx", "host"), 8, 2, 1000),
+    ("reacher-hard", ("mjx", "host"), 6, 2, 1000),
+    ("acrobot-swingup", ("mjx", "host"), 6, 1, 1000),
+    ("fish-upright", ("host",), 21, 5, 1000),
+    ("reacher", ("mjx",), 11, 2, 1000),
+    ("inverted_double_pendulum", ("mjx",), 8, 1, 1000),
+])
+def test_any_task_by_name_reads_its_sizes_from_the_env(name, backends, obs, act, length):
+    task = get_task(name)
+    assert (task.backends, task.obs_size, task.action_size, task.episode_length) == (backends, obs, act, length)
+    if "host" in backends:
+        env = make_host(name, seeds=[0])
+        assert env.reset().shape == (1, obs)
+        assert env.step(np.zeros((1, act))).obs.shape == (1, obs)
+
+
+def test_a_catalogue_task_trains_on_mjx():
+    env = make_mjx("walker-walk", num_envs=2)
+    state, obs = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert obs.shape == (2, get_task("walker-walk").obs_size)

@@ -129,7 +129,7 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["ensemble_sise=4"], "unknown key 'ensemble_sise'; did you mean 'ensemble_size'?"),
-    (["env=hoper"], "unknown env 'hoper'; choose one of:"),
+    (["env=hoper"], "unknown env 'hoper'; did you mean"),
     (["algo=td3"], "unknown algo 'td3'; choose one of: dea, redq, sac"),
     (["env=ant", "backend=host"], "env 'ant' has no 'host' backend; it supports: mjx"),
     (["backend=tpu"], "unknown backend 'tpu'"),
