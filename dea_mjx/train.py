@@ -188,8 +188,10 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
         """``iterations`` and ``learning`` may be traced: one compiled program serves warm-up
         and learning chunks of every length. A chunk never straddles the end of warm-up."""
         first = state.env_steps // env.num_envs
-        metrics = shape_of("iteration", lambda s: iteration(s, first, learning)[1], state)
-        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, jnp.float32), metrics)
+        # The sums' structure without tracing an iteration (and the MJX step) once more.
+        learner = shape_of("learn", lambda s, k: core.learn(s, k)[1], state, state.key)
+        zeros = {"episodes": jnp.zeros(()), "return_sum": jnp.zeros(())} | jax.tree.map(
+            lambda x: jnp.zeros(x.shape, jnp.float32), learner)
 
         def body(i, carry):
             state, sums = carry

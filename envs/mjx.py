@@ -61,9 +61,13 @@ class MjxVecEnv:
         self.action_repeat = action_repeat or task.action_repeat
         self.obs_size = task.obs_size
         self.action_size = task.action_size
+        # Jitted, so that Python traces the MJX physics once per process and batch size: every
+        # program that steps these envs (chunk, its shape probes, evaluation) reuses the trace.
+        self._step_all = jax.jit(jax.vmap(self.env.step))
+        self._reset_batch = jax.jit(jax.vmap(self.env.reset))
 
     def _reset_all(self, keys: jax.Array):
-        return _strongly_typed(jax.vmap(self.env.reset)(keys))
+        return _strongly_typed(self._reset_batch(keys))
 
     def reset(self, key: jax.Array) -> tuple[MjxState, jax.Array]:
         k_envs, k_next = jax.random.split(key)
@@ -81,7 +85,7 @@ class MjxVecEnv:
 
         def repeat(carry, _):
             inner, reward, done = carry
-            nxt = jax.vmap(self.env.step)(inner, action)
+            nxt = self._step_all(inner, action)
             # An env that terminated inside the repeat keeps its terminal state.
             keep = done.astype(bool)
             nxt = jax.tree.map(
@@ -90,7 +94,7 @@ class MjxVecEnv:
             return (nxt, reward + jnp.where(keep, 0.0, nxt.reward), jnp.maximum(done, nxt.done)), None
 
         if self.action_repeat == 1:
-            nxt = jax.vmap(self.env.step)(inner, action)
+            nxt = self._step_all(inner, action)
             return nxt, nxt.reward, nxt.done
         zeros = jnp.zeros((self.num_envs,))
         (nxt, reward, done), _ = jax.lax.scan(repeat, (inner, zeros, zeros), None, self.action_repeat)
