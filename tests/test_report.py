@@ -47,3 +47,15 @@ def test_table_variants_and_time_to_peer_final(report, tmp_path):
     assert dea["s_to_peer_final"] == 20.0  # seed mean 200 at 10 s, 600 ≥ 400 at 20 s
     assert np.isnan(rows["sac[ensemble_size=2]"]["s_to_peer_final"])  # never reaches 400
     assert (out / "summary.md").exists() and (out / "cheetah-run.png").exists()
+
+
+def test_markdown_rounds_returns_and_shows_no_interval_for_one_seed(report, tmp_path):
+    write_run(tmp_path / "a" / "dea", {"env": "cheetah-run", "algo": "dea", "seeds": 1}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": 123.456}])
+    write_run(tmp_path / "b" / "sac", {"env": "walker-run", "algo": "sac", "seeds": 2}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": [10.4, 20.6]}])
+    runs = [report.read_run(p) for p in (tmp_path / "a" / "dea", tmp_path / "b" / "sac")]
+    table = report.summarise(runs)
+    text = report.markdown(table, report.average_ranks(table))
+    assert "| cheetah-run | dea | 1 | 123 | 123 — |" in text and "nan" not in text
+    assert "avg rank" not in text  # dea and sac ran on different tasks: no ranks between them

@@ -1,0 +1,34 @@
+"""tools/study.py: cells run in order under one budget; a finished cell is kept with its record,
+a cell cut short is kept apart as partial (never read as a result) and redone next time."""
+
+import json
+import tarfile
+
+from conftest import load_tool
+
+SMALL = ["parallel_envs=2", "warmup_steps=32", "batch_size=16", "hidden_sizes=[16]",
+         "episode_length=20", "eval_episodes=1", "progress=false"]
+
+
+def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
+    study = load_tool("study")
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(json.dumps({"name": "tiny", "cells": [  # JSON is YAML
+        {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 96, "cost_s": 1, "extra": SMALL},
+        {"task": "cartpole-balance", "algo": "sac", "seeds": 1, "steps": 10**8, "cost_s": 1, "extra": SMALL},
+        {"task": "cartpole-balance", "algo": "redq", "seeds": 1, "steps": 96, "cost_s": 10**6, "extra": SMALL},
+    ]}))
+    out, tar = tmp_path / "results", tmp_path / "cells.tgz"
+    assert study.main([str(spec), "--all", "--budget", "150", "--out", str(out), "--tar", str(tar)]) == 0
+    cells = study.load_study(str(spec))[1]
+    assert [study.state(out, c) for c in cells] == ["done", "partial", "todo"]  # redq: over budget
+    done = json.loads((out / "cartpole-balance/dea/cell.json").read_text())
+    assert done["state"] == "done" and done["fraction"] == 1.0 and done["card"] and done["wall_s"] > 0
+    assert "<cell>" in done["command"] and (out / "cartpole-balance/dea/summary.json").exists()
+    assert not (out / "cartpole-balance/dea/checkpoints").exists()  # heavy outputs dropped
+    cut = json.loads((out / "cartpole-balance/sac.partial/cell.json").read_text())
+    assert cut["state"] == "partial" and cut["fraction"] < 1.0
+    assert study.estimate(out, cells[1]) > 150  # the next call knows it does not fit
+    names = tarfile.open(tar).getnames()
+    assert "results/cartpole-balance/dea/metrics.jsonl" in names
+    assert "results/cartpole-balance/sac.partial/cell.json" in names
