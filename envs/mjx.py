@@ -9,6 +9,7 @@ We keep the observation *before* the reset and separate ``terminated`` from ``tr
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import flax.struct
@@ -25,6 +26,15 @@ class MjxState:
     key: jax.Array  # [E] one key per env, for its next reset
     t: jax.Array  # [E] steps taken in the current episode (agent steps)
     episode_return: jax.Array  # [E] return so far in the current episode
+
+
+@functools.cache
+def upstream_programs(task: Task):
+    """(env, jit(step), jit(reset)) for one env of ``task``, shared by every MjxVecEnv of it:
+    jitted single-env functions are traced by Python once per process; every batch size (the
+    training envs, the evaluation envs) and every program reuses that trace through vmap."""
+    env = load_upstream(task)
+    return env, jax.jit(env.step), jax.jit(env.reset)
 
 
 def load_upstream(task: Task):
@@ -55,16 +65,14 @@ class MjxVecEnv:
     def __init__(self, task: Task, num_envs: int, episode_length: int | None = None,
                  action_repeat: int | None = None):
         self.task = task
-        self.env = load_upstream(task)
+        self.env, step_one, reset_one = upstream_programs(task)
         self.num_envs = num_envs
         self.episode_length = episode_length or task.episode_length
         self.action_repeat = action_repeat or task.action_repeat
         self.obs_size = task.obs_size
         self.action_size = task.action_size
-        # Jitted, so that Python traces the MJX physics once per process and batch size: every
-        # program that steps these envs (chunk, its shape probes, evaluation) reuses the trace.
-        self._step_all = jax.jit(jax.vmap(self.env.step))
-        self._reset_batch = jax.jit(jax.vmap(self.env.reset))
+        self._step_all = jax.vmap(step_one)
+        self._reset_batch = jax.vmap(reset_one)
 
     def _reset_all(self, keys: jax.Array):
         return _strongly_typed(self._reset_batch(keys))
