@@ -73,12 +73,12 @@ class MjxDriver:
         self.cfg, self.spread = cfg, spread
         keys = spread.init_keys(seed_keys(cfg))
         self.state = programs.compile("init", jax.jit(spread.per_seed(trainer.init)), keys)(keys)
-        self._chunk = programs.lazy("chunk", jax.jit(spread.per_seed(trainer.chunk, shared=2),
-                                                     donate_argnums=0))
+        self._chunk = programs.lazy_flat("chunk", spread.per_seed(trainer.chunk, shared=2),
+                                         donate_state=True, returns_state=True)
         if spread.data:  # the parameters are replicated: evaluate device 0's copy
             self._evaluate = programs.lazy("evaluate", jax.jit(jax.vmap(trainer.evaluate)))
         else:
-            self._evaluate = programs.lazy("evaluate", jax.jit(spread.per_seed(trainer.evaluate, seeded=2)))
+            self._evaluate = programs.lazy_flat("evaluate", spread.per_seed(trainer.evaluate, seeded=2))
 
     def advance(self, first: int, n: int, learning: bool) -> dict:
         self.state, metrics = self._chunk(self.state, jnp.int32(n), jnp.bool_(learning))

@@ -2,15 +2,25 @@
 
 A run compiles few programs (mjx: init, one chunk for warm-up and learning alike, evaluate),
 ahead of time through ``jit(...).lower(...).compile()`` so that tracing, lowering and XLA
-compilation are timed apart and a cache hit is seen. JAX's persistent cache stores every
-compiled executable under ``cache_dir``; a second run of the same configuration (a resume, the
-next batch of seeds, the same study cell) loads them instead of compiling again.
+compilation are timed apart and a cache hit is seen. Two caches under ``cache_dir``:
+
+* JAX's persistent cache stores every compiled executable, keyed by the lowered module: a
+  second run of the same configuration (a resume, the next batch of seeds, the same study
+  cell) loads them instead of compiling again;
+* ``lowered/`` stores the lowered programs themselves (``jax.export``), keyed by the program's
+  name, the config keys that enter it, the input shapes, the package versions and a hash of
+  this project's source: tracing and lowering the MJX step into a program costs more than
+  compiling it from the cache, and a hit skips both. Any change to the code, a package or a
+  config key that enters the program is a new key, so a stale program is never used.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import time
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable
 
@@ -64,13 +74,58 @@ def enable_cache(setting: str) -> Path | None:
     return path
 
 
+# Config keys the host loop alone reads: they never enter a compiled program.
+HOST_ONLY = ("total_steps", "warmup_steps", "eval_every", "log_every", "checkpoint_every", "keep",
+             "resume", "out_dir", "progress", "compile_cache", "regime", "seed")
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "mujoco", "mujoco-mjx", "brax", "playground")
+
+
+def source_hash() -> str:
+    """A hash of this project's code (dea_mjx/ and envs/): a lowered program is only reused by
+    the code that lowered it."""
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for path in sorted([*root.glob("dea_mjx/*.py"), *root.glob("envs/*.py")]):
+        digest.update(path.name.encode() + path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(cfg) -> str:
+    """What besides the inputs decides a program: the config keys that enter it, the packages'
+    versions, the device kind and this project's source."""
+    def version(name):
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return None
+
+    keys = {k: v for k, v in cfg.to_dict().items() if k not in HOST_ONLY}
+    data = {"config": keys, "versions": {p: version(p) for p in PACKAGES},
+            "device": jax.devices()[0].device_kind, "source": source_hash()}
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _can_serialize() -> bool:
+    """Exported programs serialize through flatbuffers; without it only the XLA cache is used."""
+    try:
+        import flatbuffers  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 class Programs:
     """Compiles jitted functions ahead of time and records, per program, its seconds spent
-    tracing and lowering, compiling (or loading from the cache), and whether it was a hit."""
+    tracing and lowering, compiling (or loading from the cache), and whether it was a hit.
+    With a ``lowered`` folder and a config ``fingerprint``, ``compile_flat`` also reuses
+    lowered programs (module docstring)."""
 
-    def __init__(self, on_compile: Callable[[str], None] | None = None):
+    def __init__(self, on_compile: Callable[[str], None] | None = None,
+                 lowered: Path | None = None, fingerprint: str | None = None):
         self.records: dict[str, dict] = {}
         self._on_compile = on_compile or (lambda name: None)
+        self._lowered = lowered if fingerprint and _can_serialize() else None
+        self._fingerprint = fingerprint
 
     def compile(self, name: str, jitted, *args) -> Any:
         self._on_compile(name)
@@ -96,8 +151,74 @@ class Programs:
 
         return call
 
+    def compile_flat(self, name: str, fn: Callable, *args, donate_state: bool = False,
+                     returns_state: bool = False) -> Callable:
+        """Like ``compile(name, jax.jit(fn), *args)`` for ``fn(state, *rest)`` on one device, the
+        lowered program kept in (and read from) the ``lowered`` cache. The program works on
+        flat leaves (exported programs keep only built-in pytrees); with ``returns_state``,
+        ``fn`` returns ``(state, metrics)`` and the new state has the input state's structure."""
+        if self._lowered is None or jax.device_count() > 1:
+            return self.compile(name, jax.jit(fn, donate_argnums=0 if donate_state else ()), *args)
+        from jax import export
+
+        leaves, in_tree = jax.tree.flatten(args)
+        state_tree = jax.tree.structure(args[0])
+        n_state = state_tree.num_leaves
+
+        def flat(*xs):
+            out = fn(*jax.tree.unflatten(in_tree, xs))
+            return (jax.tree.leaves(out[0]), out[1]) if returns_state else out
+
+        donate = tuple(range(n_state)) if donate_state else ()
+        self._on_compile(name)
+        start = time.perf_counter()
+        path = self._lowered / f"{name}-{self._key(name, args)}.bin"
+        from_cache = path.exists()
+        if from_cache:
+            exported = export.deserialize(bytearray(path.read_bytes()))
+        else:
+            exported = export.export(jax.jit(flat, donate_argnums=donate))(*leaves)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_bytes(exported.serialize())
+            tmp.replace(path)
+        lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
+        lowered_at = time.perf_counter()
+        hits, misses = _EVENTS["hits"], _EVENTS["misses"]
+        compiled = lowered.compile()
+        self.records[name] = {"lower_s": round(lowered_at - start, 3),
+                              "compile_s": round(time.perf_counter() - lowered_at, 3),
+                              "cache_hit": _EVENTS["hits"] > hits and _EVENTS["misses"] == misses,
+                              "lowered_from_cache": from_cache}
+
+        def call(*call_args):
+            out = compiled(*jax.tree.leaves(call_args))
+            return (jax.tree.unflatten(state_tree, out[0]), out[1]) if returns_state else out
+
+        return call
+
+    def lazy_flat(self, name: str, fn: Callable, **kw) -> Callable:
+        """``compile_flat`` at the first call, for its arguments."""
+        box: dict = {}
+
+        def call(*args):
+            if "fn" not in box:
+                box["fn"] = self.compile_flat(name, fn, *args, **kw)
+            return box["fn"](*args)
+
+        return call
+
+    def _key(self, name: str, args) -> str:
+        """The inputs' structure by key paths (a treedef's text holds object addresses), with
+        each leaf's shape and dtype."""
+        avals = [(jax.tree_util.keystr(path), tuple(x.shape), str(x.dtype))
+                 for path, x in jax.tree_util.tree_flatten_with_path(args)[0]]
+        data = json.dumps([name, self._fingerprint, avals])
+        return hashlib.sha256(data.encode()).hexdigest()[:32]
+
     def summary(self) -> dict:
         total = sum(r["lower_s"] + r["compile_s"] for r in self.records.values())
         return {"programs": self.records, "seconds": round(total, 3),
                 "cache_hits": sum(r["cache_hit"] for r in self.records.values()),
+                "lowered_from_cache": sum(r.get("lowered_from_cache", False) for r in self.records.values()),
                 "compiled": len(self.records)}

@@ -23,7 +23,7 @@ from dea_mjx.checkpoint import Checkpointer
 from dea_mjx.config import Config, ConfigError
 from dea_mjx.drivers import DRIVERS
 from dea_mjx.logger import MetricsLogger, truncate_metrics
-from dea_mjx.programs import Programs, enable_cache
+from dea_mjx.programs import Programs, enable_cache, fingerprint
 
 
 def make_out_dir(cfg: Config) -> Path:
@@ -139,7 +139,9 @@ def train(cfg: Config) -> dict:
         logger.say(line)
     if meta:
         logger.say(f"resuming {out} from env_steps {meta['env_steps']:,}")
-    programs = Programs(on_compile=lambda name: logger.status(f"compiling the {name} program"))
+    programs = Programs(on_compile=lambda name: logger.status(f"compiling the {name} program"),
+                        lowered=cache / "lowered" if cache else None,
+                        fingerprint=fingerprint(cfg) if cache else None)
     try:
         with reliability.SignalStop() as stop:
             driver = DRIVERS[backend](cfg, spread, programs)
