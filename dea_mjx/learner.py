@@ -34,7 +34,7 @@ quotient would give 0/0 = NaN.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import flax.struct
 import jax
@@ -159,106 +159,129 @@ class Learner(NamedTuple):
     critic: EnsembleCritic
 
 
+class Parts(NamedTuple):
+    """What every step of one learner closes over: the settings, networks and optimisers."""
+
+    cfg: Config
+    actor: Actor
+    critic: EnsembleCritic
+    tx: dict  # optimiser per parameter group: actor, critic, alpha, kappa
+    entropy_target: float
+    all_mean: Callable  # mean over data-parallel devices (identity on one device)
+
+
 def make_learner(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> Learner:
     """``init`` and ``update`` for one learner of a validated Config (``algo``, N, widths,
     step sizes, κ settings); ``update`` works under jit and vmap. ``axis_name``: the
     data-parallel mesh axis whose devices each hold a slice of the minibatch — every gradient
-    and metric is averaged over it, so replicated parameters stay identical (None: one device)."""
-    actor = Actor(action_size, tuple(cfg.hidden_sizes))
-    critic = EnsembleCritic(cfg.ensemble_size, tuple(cfg.hidden_sizes), cfg.critic_layer_norm)
-    tx = {"actor": optax.adam(cfg.actor_lr), "critic": optax.adam(cfg.critic_lr),
-          "alpha": optax.adam(cfg.alpha_lr), "kappa": optax.adam(cfg.kappa_lr)}
-    entropy_target = -float(action_size) if cfg.target_entropy is None else cfg.target_entropy
-    learns_kappa = cfg.algo == "dea" and cfg.learn_kappa
-
-    def all_mean(tree):
-        """The mean over the data-parallel devices (every loss here is a batch mean, so the
-        mean of the per-device gradients is the gradient on the whole minibatch)."""
-        return tree if axis_name is None else jax.lax.pmean(tree, axis_name)
+    and metric is averaged over it (every loss is a batch mean, so the mean of the per-device
+    gradients is the gradient on the whole minibatch), and replicated parameters stay identical."""
+    parts = Parts(
+        cfg=cfg, actor=Actor(action_size, tuple(cfg.hidden_sizes)),
+        critic=EnsembleCritic(cfg.ensemble_size, tuple(cfg.hidden_sizes), cfg.critic_layer_norm),
+        tx={"actor": optax.adam(cfg.actor_lr), "critic": optax.adam(cfg.critic_lr),
+            "alpha": optax.adam(cfg.alpha_lr), "kappa": optax.adam(cfg.kappa_lr)},
+        entropy_target=-float(action_size) if cfg.target_entropy is None else cfg.target_entropy,
+        all_mean=(lambda tree: tree) if axis_name is None else (lambda tree: jax.lax.pmean(tree, axis_name)))
 
     def init(key: jax.Array) -> LearnerState:
-        k_actor, k_critic = jax.random.split(key)
-        obs, act = jnp.zeros((1, obs_size)), jnp.zeros((1, action_size))
-        actor_params, critic_params = actor.init(k_actor, obs), critic.init(k_critic, obs, act)
-        rho_bar, rho = agg.rho_from_kappa(cfg.kappa_bar_init), agg.rho_from_kappa(cfg.kappa_init)
-        log_alpha = jnp.log(jnp.asarray(cfg.alpha_init, jnp.float32))
-        return LearnerState(
-            actor_params=actor_params, critic_params=critic_params,
-            target_params=critic_params,  # θ̄_i ← θ_i (Alg. 1, line 1)
-            rho_bar=rho_bar, rho=rho, log_alpha=log_alpha,
-            actor_opt=tx["actor"].init(actor_params), critic_opt=tx["critic"].init(critic_params),
-            rho_bar_opt=tx["kappa"].init(rho_bar), rho_opt=tx["kappa"].init(rho),
-            alpha_opt=tx["alpha"].init(log_alpha), step=jnp.zeros((), jnp.int32))
-
-    def critic_step(state: LearnerState, batch: Batch, target: Target):
-        """Lines 6-7: the critics regress onto y_κ̄, then the targets follow by Polyak averaging."""
-        critic_params, critic_opt, loss, q_sa = gradient_step(
-            tx["critic"], lambda p: critic_loss(critic, p, batch, target.y),
-            state.critic_params, state.critic_opt, all_mean)
-        target_params = optax.incremental_update(critic_params, state.target_params, cfg.tau)
-        metrics = {"critic/loss": loss, "critic/q_mean": jnp.mean(q_sa),
-                   "critic/target_mean": jnp.mean(target.y),
-                   "ensemble/disagreement": jnp.mean(agg.disagreement(q_sa)),
-                   "ensemble/target_disagreement": jnp.mean(agg.disagreement(target.q_next))}
-        state = state.replace(critic_params=critic_params, critic_opt=critic_opt, target_params=target_params)
-        return state, q_sa, metrics
-
-    def kappa_steps(state: LearnerState, batch: Batch, target: Target, q_sa: jax.Array):
-        """Lines 8-9 (DEA): κ̄ by Eq. 6, then κ by Eq. 7 against the y that the new κ̄ gives.
-        ``kappa_critics="updated"`` reads the critics and targets after lines 6-7."""
-        if cfg.kappa_critics == "updated":
-            q_sa = critic.apply(state.critic_params, batch.obs, batch.action)
-            q_next = critic.apply(state.target_params, batch.next_obs, target.next_action)
-        else:
-            q_next = target.q_next
-        q_sa, q_next = jax.lax.stop_gradient(q_sa), jax.lax.stop_gradient(q_next)
-        m_bar, d_bar = jnp.mean(q_next, axis=0), agg.disagreement(q_next)
-        m, d = jnp.mean(q_sa, axis=0), agg.disagreement(q_sa)
-        q_tilde = m + agg.kappa_from_rho(state.rho) * d
-        rho_bar, rho_bar_opt, kb_loss, kb_info = gradient_step(
-            tx["kappa"], lambda r: kappa_bar_loss(r, q_tilde, target.base, m_bar, d_bar, target.discount),
-            state.rho_bar, state.rho_bar_opt, all_mean)
-        y_new = target.base + target.discount * (m_bar + agg.kappa_from_rho(rho_bar) * d_bar)
-        rho, rho_opt, k_loss, k_info = gradient_step(
-            tx["kappa"], lambda r: kappa_loss(r, m, d, y_new), state.rho, state.rho_opt, all_mean)
-        state = state.replace(rho_bar=rho_bar, rho_bar_opt=rho_bar_opt, rho=rho, rho_opt=rho_opt)
-        return state, {"kappa/bar_loss": kb_loss, "kappa/actor_loss": k_loss, **kb_info, **k_info}
-
-    def policy_step(state: LearnerState, obs: jax.Array, key: jax.Array):
-        """Lines 10-11: the actor ascends Q̃_κ − α log π, then α tracks the entropy target."""
-        actor_params, actor_opt, a_loss, log_prob = gradient_step(
-            tx["actor"], lambda p: actor_loss(actor, critic, cfg.algo, p, state.critic_params, obs,
-                                              jnp.exp(state.log_alpha), agg.kappa_from_rho(state.rho), key),
-            state.actor_params, state.actor_opt, all_mean)
-        log_alpha, alpha_opt, _, _ = gradient_step(
-            tx["alpha"], lambda la: alpha_loss(la, log_prob, entropy_target),
-            state.log_alpha, state.alpha_opt, all_mean)
-        state = state.replace(actor_params=actor_params, actor_opt=actor_opt,
-                              log_alpha=log_alpha, alpha_opt=alpha_opt)
-        return state, {"actor/loss": a_loss, "actor/entropy": -jnp.mean(log_prob)}
-
-    def skip_policy(state: LearnerState, obs, key):
-        return state, {"actor/loss": jnp.zeros(()), "actor/entropy": jnp.zeros(())}
+        return init_state(parts, obs_size, action_size, key)
 
     def update(state: LearnerState, batch: Batch, key: jax.Array):
-        k_next, k_subset, k_actor = jax.random.split(key, 3)
-        target = bootstrap_target(actor, critic, cfg, state, batch, k_next, k_subset)
-        state, q_sa, metrics = critic_step(state, batch, target)
-        if learns_kappa:
-            state, kappa_metrics = kappa_steps(state, batch, target, q_sa)
-            metrics |= kappa_metrics
-        if cfg.policy_delay == 1:
-            state, policy_metrics = policy_step(state, batch.obs, k_actor)
-        else:  # actor and α every k-th update (REDQ's reference uses k = UTD)
-            state, policy_metrics = jax.lax.cond(state.step % cfg.policy_delay == 0, policy_step,
-                                                 skip_policy, state, batch.obs, k_actor)
-        state = state.replace(step=state.step + 1)
-        metrics |= policy_metrics | {"alpha/value": jnp.exp(state.log_alpha),
-                                     "kappa/bar": agg.kappa_from_rho(state.rho_bar),
-                                     "kappa/actor": agg.kappa_from_rho(state.rho)}
-        return state, all_mean(metrics)
+        return update_step(parts, state, batch, key)
 
-    return Learner(init=init, update=update, actor=actor, critic=critic)
+    return Learner(init=init, update=update, actor=parts.actor, critic=parts.critic)
+
+
+def init_state(p: Parts, obs_size: int, action_size: int, key: jax.Array) -> LearnerState:
+    k_actor, k_critic = jax.random.split(key)
+    obs, act = jnp.zeros((1, obs_size)), jnp.zeros((1, action_size))
+    actor_params, critic_params = p.actor.init(k_actor, obs), p.critic.init(k_critic, obs, act)
+    rho_bar, rho = agg.rho_from_kappa(p.cfg.kappa_bar_init), agg.rho_from_kappa(p.cfg.kappa_init)
+    log_alpha = jnp.log(jnp.asarray(p.cfg.alpha_init, jnp.float32))
+    return LearnerState(
+        actor_params=actor_params, critic_params=critic_params,
+        target_params=critic_params,  # θ̄_i ← θ_i (Alg. 1, line 1)
+        rho_bar=rho_bar, rho=rho, log_alpha=log_alpha,
+        actor_opt=p.tx["actor"].init(actor_params), critic_opt=p.tx["critic"].init(critic_params),
+        rho_bar_opt=p.tx["kappa"].init(rho_bar), rho_opt=p.tx["kappa"].init(rho),
+        alpha_opt=p.tx["alpha"].init(log_alpha), step=jnp.zeros((), jnp.int32))
+
+
+def update_step(p: Parts, state: LearnerState, batch: Batch, key: jax.Array):
+    """One update in Algorithm 1's order: lines 5-7, 8-9 (DEA), 10-11."""
+    k_next, k_subset, k_actor = jax.random.split(key, 3)
+    target = bootstrap_target(p.actor, p.critic, p.cfg, state, batch, k_next, k_subset)
+    state, q_sa, metrics = critic_step(p, state, batch, target)
+    if p.cfg.algo == "dea" and p.cfg.learn_kappa:
+        state, kappa_metrics = kappa_steps(p, state, batch, target, q_sa)
+        metrics |= kappa_metrics
+    if p.cfg.policy_delay == 1:
+        state, policy_metrics = policy_step(p, state, batch.obs, k_actor)
+    else:  # actor and α every k-th update (REDQ's reference uses k = UTD)
+        state, policy_metrics = jax.lax.cond(state.step % p.cfg.policy_delay == 0,
+                                             lambda *a: policy_step(p, *a), skip_policy,
+                                             state, batch.obs, k_actor)
+    state = state.replace(step=state.step + 1)
+    metrics |= policy_metrics | {"alpha/value": jnp.exp(state.log_alpha),
+                                 "kappa/bar": agg.kappa_from_rho(state.rho_bar),
+                                 "kappa/actor": agg.kappa_from_rho(state.rho)}
+    return state, p.all_mean(metrics)
+
+
+def critic_step(p: Parts, state: LearnerState, batch: Batch, target: "Target"):
+    """Lines 6-7: the critics regress onto y_κ̄, then the targets follow by Polyak averaging."""
+    critic_params, critic_opt, loss, q_sa = gradient_step(
+        p.tx["critic"], lambda params: critic_loss(p.critic, params, batch, target.y),
+        state.critic_params, state.critic_opt, p.all_mean)
+    target_params = optax.incremental_update(critic_params, state.target_params, p.cfg.tau)
+    metrics = {"critic/loss": loss, "critic/q_mean": jnp.mean(q_sa),
+               "critic/target_mean": jnp.mean(target.y),
+               "ensemble/disagreement": jnp.mean(agg.disagreement(q_sa)),
+               "ensemble/target_disagreement": jnp.mean(agg.disagreement(target.q_next))}
+    state = state.replace(critic_params=critic_params, critic_opt=critic_opt, target_params=target_params)
+    return state, q_sa, metrics
+
+
+def kappa_steps(p: Parts, state: LearnerState, batch: Batch, target: "Target", q_sa: jax.Array):
+    """Lines 8-9 (DEA): κ̄ by Eq. 6, then κ by Eq. 7 against the y that the new κ̄ gives.
+    ``kappa_critics="updated"`` reads the critics and targets after lines 6-7."""
+    if p.cfg.kappa_critics == "updated":
+        q_sa = p.critic.apply(state.critic_params, batch.obs, batch.action)
+        q_next = p.critic.apply(state.target_params, batch.next_obs, target.next_action)
+    else:
+        q_next = target.q_next
+    q_sa, q_next = jax.lax.stop_gradient(q_sa), jax.lax.stop_gradient(q_next)
+    m_bar, d_bar = jnp.mean(q_next, axis=0), agg.disagreement(q_next)
+    m, d = jnp.mean(q_sa, axis=0), agg.disagreement(q_sa)
+    q_tilde = m + agg.kappa_from_rho(state.rho) * d
+    rho_bar, rho_bar_opt, kb_loss, kb_info = gradient_step(
+        p.tx["kappa"], lambda r: kappa_bar_loss(r, q_tilde, target.base, m_bar, d_bar, target.discount),
+        state.rho_bar, state.rho_bar_opt, p.all_mean)
+    y_new = target.base + target.discount * (m_bar + agg.kappa_from_rho(rho_bar) * d_bar)
+    rho, rho_opt, k_loss, k_info = gradient_step(
+        p.tx["kappa"], lambda r: kappa_loss(r, m, d, y_new), state.rho, state.rho_opt, p.all_mean)
+    state = state.replace(rho_bar=rho_bar, rho_bar_opt=rho_bar_opt, rho=rho, rho_opt=rho_opt)
+    return state, {"kappa/bar_loss": kb_loss, "kappa/actor_loss": k_loss, **kb_info, **k_info}
+
+
+def policy_step(p: Parts, state: LearnerState, obs: jax.Array, key: jax.Array):
+    """Lines 10-11: the actor ascends Q̃_κ − α log π, then α tracks the entropy target."""
+    actor_params, actor_opt, a_loss, log_prob = gradient_step(
+        p.tx["actor"], lambda params: actor_loss(p.actor, p.critic, p.cfg.algo, params, state.critic_params,
+                                                 obs, jnp.exp(state.log_alpha),
+                                                 agg.kappa_from_rho(state.rho), key),
+        state.actor_params, state.actor_opt, p.all_mean)
+    log_alpha, alpha_opt, _, _ = gradient_step(
+        p.tx["alpha"], lambda la: alpha_loss(la, log_prob, p.entropy_target),
+        state.log_alpha, state.alpha_opt, p.all_mean)
+    state = state.replace(actor_params=actor_params, actor_opt=actor_opt,
+                          log_alpha=log_alpha, alpha_opt=alpha_opt)
+    return state, {"actor/loss": a_loss, "actor/entropy": -jnp.mean(log_prob)}
+
+
+def skip_policy(state: LearnerState, obs, key):
+    return state, {"actor/loss": jnp.zeros(()), "actor/entropy": jnp.zeros(())}
 
 
 class Target(NamedTuple):

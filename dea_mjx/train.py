@@ -150,18 +150,7 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
         state = core.init_state(k_state, env_state, obs)
         return state.replace(key=per_device(state.key))
 
-    def random_action(state, key):
-        return jax.random.uniform(key, (env.num_envs, env.action_size), minval=-1.0, maxval=1.0)
-
-    def policy_action(state, key):
-        return core.policy(state, state.obs, key)
-
-    def collect(state: TrainState, key, learning):
-        action = jax.lax.cond(learning, policy_action, random_action, state, key)
-        returns_before = state.env.episode_return
-        env_state, step = env.step(state.env, action)
-        state = _record(state, state.obs, action, step, cfg.reward_scale, axis_name)
-        return state.replace(env=env_state, obs=step.obs), _episode_metrics(returns_before, step)
+    collect = _make_collect(cfg, core, env, axis_name)
 
     shapes = {}  # metric shapes depend on the config alone: trace each once (compile time)
 
@@ -205,6 +194,12 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
         metrics["train/return"] = jnp.where(episodes > 0, return_sum / jnp.maximum(episodes, 1), jnp.nan)
         return state, metrics
 
+    return MjxTrain(init=init, chunk=chunk, evaluate=_make_evaluate(core, eval_env))
+
+
+def _make_evaluate(core: Core, eval_env):
+    """Deterministic episodes on ``eval_env``: the mean return of tanh(mean) actions."""
+
     def evaluate(state: TrainState, key):
         env_state, obs = eval_env.reset(key)
         params, stats = state.learner.actor_params, state.obs_stats
@@ -222,7 +217,27 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
                                            eval_env.episode_length)
         return jnp.mean(total)
 
-    return MjxTrain(init=init, chunk=chunk, evaluate=evaluate)
+    return evaluate
+
+
+def _make_collect(cfg: Config, core: Core, env, axis_name):
+    """One vector step: uniform random actions in warm-up, the policy's after; the transitions
+    go into the replay. Returns the episode sums of the step."""
+
+    def random_action(state, key):
+        return jax.random.uniform(key, (env.num_envs, env.action_size), minval=-1.0, maxval=1.0)
+
+    def policy_action(state, key):
+        return core.policy(state, state.obs, key)
+
+    def collect(state: TrainState, key, learning):
+        action = jax.lax.cond(learning, policy_action, random_action, state, key)
+        returns_before = state.env.episode_return
+        env_state, step = env.step(state.env, action)
+        state = _record(state, state.obs, action, step, cfg.reward_scale, axis_name)
+        return state.replace(env=env_state, obs=step.obs), _episode_metrics(returns_before, step)
+
+    return collect
 
 
 class HostTrain(NamedTuple):
