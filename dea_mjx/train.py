@@ -159,9 +159,13 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
             shapes[name] = jax.eval_shape(fn, *args)
         return shapes[name]
 
+    def learned(state, key):  # the branch returns the learner alone: the replay and the env
+        state, metrics = core.learn(state, key)  # state pass around it, not through it
+        return state.learner, metrics
+
     def no_learning(state, key):
         metrics = shape_of("learn", lambda s, k: core.learn(s, k)[1], state, key)
-        return state, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), metrics)
+        return state.learner, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), metrics)
 
     def iteration(state, index, learning):
         """Vector step ``index`` of the run: its key depends on the index alone, so a run
@@ -170,8 +174,8 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
         state, metrics = collect(state, k_act, learning)
         # `learning` is the same for every seed (an unbatched argument), so under vmap this
         # stays a real branch: warm-up iterations skip the update instead of computing it.
-        state, learner_metrics = jax.lax.cond(learning, core.learn, no_learning, state, k_learn)
-        return state, metrics | learner_metrics
+        learner, learner_metrics = jax.lax.cond(learning, learned, no_learning, state, k_learn)
+        return state.replace(learner=learner), metrics | learner_metrics
 
     def chunk(state: TrainState, iterations, learning):
         """``iterations`` and ``learning`` may be traced: one compiled program serves warm-up
