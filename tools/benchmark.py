@@ -1,6 +1,6 @@
 """Throughput benchmark: ours (``dea``) vs the raw env ceiling (``env_only``), side by side.
 
-    python tools/benchmark.py --quick --out bench.json          # CPU, a couple of minutes
+    python tools/benchmark.py --quick --out bench.json          # CPU: ~2.5 min for massive,faithful; each peer row adds 1-2 min
     python tools/benchmark.py --out bench.json                  # the GPU table
 
 Per configuration it reports compile time apart from steady state (median over timed
