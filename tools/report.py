@@ -224,7 +224,7 @@ def _plot_kappa(ax_kappa, ax_sum, run: dict, label: str, color) -> None:
         ax_kappa.plot(steps, bar[:, s], "-", color=color, alpha=0.6, label=f"{label} κ̄" if first else None)
         ax_kappa.plot(steps, actor[:, s], "--", color=color, alpha=0.6, label=f"{label} κ" if first else None)
         total = np.arctanh(np.clip(bar[:, s], -0.999999, 0.999999)) + np.arctanh(np.clip(actor[:, s], -0.999999, 0.999999))
-        ax_sum.plot(steps, total, color=color, alpha=0.6, label=f"{label} ({bar.shape[1]} seeds)" if first else None)
+        ax_sum.plot(steps, total, color=color, alpha=0.6, label=f"{label} ({bar.shape[1]} seed{'s' * (bar.shape[1] > 1)})" if first else None)
 
 
 def main(argv=None) -> int:
