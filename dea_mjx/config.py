@@ -161,11 +161,11 @@ def _load_preset(kind: str, name: str, choices: tuple[str, ...]) -> dict:
 
 def saved_config(out_dir: str) -> dict:
     """The resolved config a run wrote (``out_dir/config.yaml``), without its derived values."""
+    if not out_dir:
+        raise ConfigError("resume=true needs the out_dir of the run to continue")
     path = Path(out_dir) / "config.yaml"
-    if not out_dir or not path.is_file():
-        where = f"{out_dir}" if out_dir else "out_dir"
-        raise ConfigError(f"resume=true but {where} has no checkpoint to resume from"
-                          if out_dir else "resume=true needs the out_dir of the run to continue")
+    if not path.is_file():
+        raise ConfigError(f"resume=true but {out_dir} has no checkpoint to resume from")
     saved = OmegaConf.to_container(OmegaConf.load(path)) or {}
     return {k: v for k, v in saved.items() if k in KEYS}
 

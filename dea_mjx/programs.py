@@ -105,6 +105,18 @@ def fingerprint(cfg) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def _deferred(compile_for: Callable) -> Callable:
+    """A function that builds its program from its first call's arguments, then reuses it."""
+    box: dict = {}
+
+    def call(*args):
+        if "fn" not in box:
+            box["fn"] = compile_for(*args)
+        return box["fn"](*args)
+
+    return call
+
+
 def _can_serialize() -> bool:
     """Exported programs serialize through flatbuffers; without it only the XLA cache is used."""
     try:
@@ -130,26 +142,26 @@ class Programs:
     def compile(self, name: str, jitted, *args) -> Any:
         self._on_compile(name)
         start = time.perf_counter()
-        lowered = jitted.lower(*args)
+        return self._finish(name, start, jitted.lower(*args))
+
+    def _finish(self, name: str, start: float, lowered, **extra) -> Any:
+        """XLA-compiles ``lowered`` (lowering began at ``start``) and records the program."""
         lowered_at = time.perf_counter()
         hits, misses = _EVENTS["hits"], _EVENTS["misses"]
         compiled = lowered.compile()
-        done = time.perf_counter()
         self.records[name] = {"lower_s": round(lowered_at - start, 3),
-                              "compile_s": round(done - lowered_at, 3),
-                              "cache_hit": _EVENTS["hits"] > hits and _EVENTS["misses"] == misses}
+                              "compile_s": round(time.perf_counter() - lowered_at, 3),
+                              "cache_hit": _EVENTS["hits"] > hits and _EVENTS["misses"] == misses,
+                              **extra}
         return compiled
 
     def lazy(self, name: str, jitted) -> Callable:
         """A function that compiles ``jitted`` for its first arguments, then calls the result."""
-        box: dict = {}
+        return _deferred(lambda *args: self.compile(name, jitted, *args))
 
-        def call(*args):
-            if "fn" not in box:
-                box["fn"] = self.compile(name, jitted, *args)
-            return box["fn"](*args)
-
-        return call
+    def lazy_flat(self, name: str, fn: Callable, **kw) -> Callable:
+        """``compile_flat`` at the first call, for its arguments."""
+        return _deferred(lambda *args: self.compile_flat(name, fn, *args, **kw))
 
     def compile_flat(self, name: str, fn: Callable, *args, donate_state: bool = False,
                      returns_state: bool = False) -> Callable:
@@ -183,28 +195,11 @@ class Programs:
             tmp.write_bytes(exported.serialize())
             tmp.replace(path)
         lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
-        lowered_at = time.perf_counter()
-        hits, misses = _EVENTS["hits"], _EVENTS["misses"]
-        compiled = lowered.compile()
-        self.records[name] = {"lower_s": round(lowered_at - start, 3),
-                              "compile_s": round(time.perf_counter() - lowered_at, 3),
-                              "cache_hit": _EVENTS["hits"] > hits and _EVENTS["misses"] == misses,
-                              "lowered_from_cache": from_cache}
+        compiled = self._finish(name, start, lowered, lowered_from_cache=from_cache)
 
         def call(*call_args):
             out = compiled(*jax.tree.leaves(call_args))
             return (jax.tree.unflatten(state_tree, out[0]), out[1]) if returns_state else out
-
-        return call
-
-    def lazy_flat(self, name: str, fn: Callable, **kw) -> Callable:
-        """``compile_flat`` at the first call, for its arguments."""
-        box: dict = {}
-
-        def call(*args):
-            if "fn" not in box:
-                box["fn"] = self.compile_flat(name, fn, *args, **kw)
-            return box["fn"](*args)
 
         return call
 

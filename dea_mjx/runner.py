@@ -29,11 +29,12 @@ from dea_mjx.programs import Programs, enable_cache, fingerprint
 def make_out_dir(cfg: Config) -> Path:
     """The run's folder, created and checked writable; a resume needs it to exist already."""
     out = Path(cfg.out_dir or f"runs/{cfg.env}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}")
+    has_checkpoint = any(p.name.isdigit() for p in (out / "checkpoints").glob("*"))
     if cfg.resume:
-        if not any(p.name.isdigit() for p in (out / "checkpoints").glob("*")):
+        if not has_checkpoint:
             raise ConfigError(f"resume=true but {out} has no checkpoint to resume from")
         return out
-    if (out / "summary.json").exists() or any(p.name.isdigit() for p in (out / "checkpoints").glob("*")):
+    if has_checkpoint or (out / "summary.json").exists():
         raise ConfigError(f"out_dir={out} already holds a run: continue it with resume=true, "
                           f"or choose another out_dir (or remove this one)")
     try:

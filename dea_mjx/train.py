@@ -58,6 +58,7 @@ class Core(NamedTuple):
 
     init_state: Any  # (key, env, obs) -> TrainState
     learn: Any  # (TrainState, key) -> (TrainState, metrics): U updates on replay samples
+    no_metrics: Any  # (TrainState, key) -> zeros shaped like learn's metrics (a skipped update)
     policy: Any  # (TrainState, obs, key) -> action
     greedy: Any  # (learner params, stats, obs) -> action
 
@@ -94,6 +95,13 @@ def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | Non
         metrics = jax.tree.map(jnp.mean, metrics)
         return state.replace(learner=learner_state), metrics
 
+    shapes = {}  # learn's metric shapes depend on the config alone: trace them once
+
+    def no_metrics(state: TrainState, key: jax.Array):
+        if "learn" not in shapes:
+            shapes["learn"] = jax.eval_shape(lambda s, k: learn(s, k)[1], state, key)
+        return jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes["learn"])
+
     def policy(state: TrainState, obs, key):
         action, _ = sample_action(learner.actor, state.learner.actor_params,
                                   normalize(state.obs_stats, obs), key)
@@ -102,7 +110,7 @@ def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | Non
     def greedy(actor_params, stats, obs):
         return deterministic_action(learner.actor, actor_params, normalize(stats, obs))
 
-    return Core(init_state, learn, policy, greedy)
+    return Core(init_state, learn, no_metrics, policy, greedy)
 
 
 def _record(state: TrainState, obs, action, step, reward_scale: float, axis_name=None) -> TrainState:
@@ -152,20 +160,12 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
 
     collect = _make_collect(cfg, core, env, axis_name)
 
-    shapes = {}  # metric shapes depend on the config alone: trace each once (compile time)
-
-    def shape_of(name, fn, *args):
-        if name not in shapes:
-            shapes[name] = jax.eval_shape(fn, *args)
-        return shapes[name]
-
     def learned(state, key):  # the branch returns the learner alone: the replay and the env
         state, metrics = core.learn(state, key)  # state pass around it, not through it
         return state.learner, metrics
 
     def no_learning(state, key):
-        metrics = shape_of("learn", lambda s, k: core.learn(s, k)[1], state, key)
-        return state.learner, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), metrics)
+        return state.learner, core.no_metrics(state, key)
 
     def iteration(state, index, learning):
         """Vector step ``index`` of the run: its key depends on the index alone, so a run
@@ -182,9 +182,7 @@ def make_mjx_train(cfg: Config, env, eval_env, axis_name: str | None = None) -> 
         and learning chunks of every length. A chunk never straddles the end of warm-up."""
         first = state.env_steps // env.num_envs
         # The sums' structure without tracing an iteration (and the MJX step) once more.
-        learner = shape_of("learn", lambda s, k: core.learn(s, k)[1], state, state.key)
-        zeros = {"episodes": jnp.zeros(()), "return_sum": jnp.zeros(())} | jax.tree.map(
-            lambda x: jnp.zeros(x.shape, jnp.float32), learner)
+        zeros = {"episodes": jnp.zeros(()), "return_sum": jnp.zeros(())} | core.no_metrics(state, state.key)
 
         def body(i, carry):
             state, sums = carry
@@ -267,9 +265,7 @@ def make_host_train(cfg: Config, obs_size: int, action_size: int, num_envs: int)
         return state, core.policy(state, next_obs, k_act), metrics
 
     def store_and_act(state, next_obs, k_learn, k_act):
-        shapes = jax.eval_shape(core.learn, state, k_learn)[1]
-        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
-        return state, random_action(state, next_obs, k_act), zeros
+        return state, random_action(state, next_obs, k_act), core.no_metrics(state, k_learn)
 
     def step(state: TrainState, obs, action, env_step, next_obs, learning):
         state = _record(state, obs, action, env_step, cfg.reward_scale)
