@@ -41,11 +41,11 @@ def test_table_variants_and_time_to_peer_final(report, tmp_path):
     assert report.main([str(tmp_path), "--out", str(out)]) == 0
     rows = {r["algo"]: r for r in report.summarise(
         [report.read_run(tmp_path / d) for d in ("dea", "sac_n2", "sac_n10", "peer")])}
-    assert set(rows) == {"dea", "sac[ensemble_size=2]", "sac[ensemble_size=10]", "brax-sac"}
+    assert set(rows) == {"dea", "sac (N=2)", "sac (N=10)", "brax-sac"}
     dea = rows["dea"]
     assert dea["final"] == 600.0 and dea["aulc"] == 400.0 and dea["seeds"] == 2
     assert dea["s_to_peer_final"] == 20.0  # seed mean 200 at 10 s, 600 ≥ 400 at 20 s
-    assert np.isnan(rows["sac[ensemble_size=2]"]["s_to_peer_final"])  # never reaches 400
+    assert np.isnan(rows["sac (N=2)"]["s_to_peer_final"])  # never reaches 400
     assert (out / "summary.md").exists() and (out / "cheetah-run.png").exists()
 
 

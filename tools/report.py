@@ -26,11 +26,15 @@ def read_run(run_dir: Path) -> dict:
 
 
 # Config keys that make two runs of one env and algorithm different experiments: where they
-# differ, the runs are reported apart, labelled ``algo[key=value,...]``.
+# differ, the runs are reported apart, labelled ``algo (key=value, ...)`` with the short names
+# of ``SHORT`` (the paper's symbols where it has one).
 VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
                 "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
                 "kappa_init", "backend")
 PEERS = ("brax-sac",)
+SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
+         "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
+         "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀"}
 
 
 def label_variants(runs: list[dict]) -> None:
@@ -45,8 +49,8 @@ def label_variants(runs: list[dict]) -> None:
     for members in groups.values():
         differ = [k for k in VARIANT_KEYS if len({str(m["cfg"].get(k)) for m in members}) > 1]
         for run in members:
-            extra = ",".join(f"{k}={run['cfg'].get(k)}" for k in differ)
-            run["label"] = run["cfg"]["algo"] + (f"[{extra}]" if extra else "")
+            extra = ", ".join(f"{SHORT.get(k, k)}={run['cfg'].get(k)}" for k in differ)
+            run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
 
 
 def per_seed(value, seeds: int) -> np.ndarray:
@@ -169,7 +173,8 @@ def markdown(table: list[dict], ranks: dict) -> str:
 def plot(runs: list[dict], out: Path) -> list[Path]:
     """One figure per env: eval return, κ̄ and κ per run and seed, atanh κ̄ + atanh κ (under
     Adam both follow one sign signal with opposite signs, so the sum stays near its start),
-    and the ensemble disagreement. Legends sit below the panels, never over them."""
+    and the ensemble disagreement. One colour per run in every panel and one legend for the
+    figure, below the panels."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -178,34 +183,32 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
     written = []
     for env in sorted({r["cfg"]["env"] for r in runs}):
         env_runs = [r for r in runs if r["cfg"]["env"] == env]
-        fig, axes = plt.subplots(1, 4, figsize=(20, 5.2), layout="constrained")
-        for label in sorted({r["label"] for r in env_runs}):
-            members = [r for r in env_runs if r["label"] == label]
-            color = None
-            for i, run in enumerate(members):
-                steps, values = series(run, "eval/return")
-                if len(steps):
-                    line = axes[0].plot(steps, np.nanmean(values, axis=1), color=color,
-                                        label=label if i == 0 else None)[0]
-                    color = line.get_color()
-                    axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1),
-                                         color=color, alpha=0.15)
-                steps, values = series(run, "ensemble/disagreement")
-                if len(steps):
-                    axes[3].plot(steps, np.nanmean(values, axis=1), color=color, label=label if i == 0 else None)
-                if run["cfg"]["algo"] == "dea":
-                    _plot_kappa(axes[1], axes[2], run, label, color)
+        labels = sorted({r["label"] for r in env_runs})
+        colors = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4))
+        fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
+        for run in env_runs:
+            label, color = run["label"], colors[run["label"]]
+            steps, values = series(run, "eval/return")
+            if len(steps):
+                axes[0].plot(steps, np.nanmean(values, axis=1), color=color)
+                axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
+            steps, values = series(run, "ensemble/disagreement")
+            if len(steps):
+                axes[3].plot(steps, np.nanmean(values, axis=1), color=color)
+            if run["cfg"]["algo"] == "dea":
+                _plot_kappa(axes[1], axes[2], run, color)
         axes[0].set(title=f"{env}: eval return (seed mean, min-max band)", xlabel="env steps", ylabel="return")
-        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ",
+        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ",
                     ylim=(-1, 1))
         axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
         axes[3].set(title="ensemble disagreement δ (seed mean)", xlabel="env steps",
                     ylabel="mean |Q_i − Q_j|")
         for ax in axes:
             ax.grid(alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=7,
-                          ncol=2, frameon=False)
+        seeds = {r["label"]: r["cfg"]["seeds"] for r in env_runs}
+        handles = [plt.Line2D([], [], color=colors[k], lw=2) for k in labels]
+        names = [f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)})" for k in labels]
+        fig.legend(handles, names, loc="outside lower center", ncol=min(len(labels), 3), frameon=False)
         path = out / f"{env}.png"
         fig.savefig(path, dpi=90)
         plt.close(fig)
@@ -213,18 +216,17 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
     return written
 
 
-def _plot_kappa(ax_kappa, ax_sum, run: dict, label: str, color) -> None:
-    """κ̄ and κ per seed, and their atanh sum; one legend entry per run (the seeds share it)."""
+def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:
+    """κ̄ and κ per seed, and their atanh sum, in the run's colour."""
     steps, bar = series(run, "kappa/bar")
     steps_k, actor = series(run, "kappa/actor")
     if not len(steps) or len(steps) != len(steps_k):
         return
+    clip = lambda x: np.clip(x, -0.999999, 0.999999)
     for s in range(bar.shape[1]):
-        first = s == 0
-        ax_kappa.plot(steps, bar[:, s], "-", color=color, alpha=0.6, label=f"{label} κ̄" if first else None)
-        ax_kappa.plot(steps, actor[:, s], "--", color=color, alpha=0.6, label=f"{label} κ" if first else None)
-        total = np.arctanh(np.clip(bar[:, s], -0.999999, 0.999999)) + np.arctanh(np.clip(actor[:, s], -0.999999, 0.999999))
-        ax_sum.plot(steps, total, color=color, alpha=0.6, label=f"{label} ({bar.shape[1]} seed{'s' * (bar.shape[1] > 1)})" if first else None)
+        ax_kappa.plot(steps, bar[:, s], "-", color=color, alpha=0.6)
+        ax_kappa.plot(steps, actor[:, s], "--", color=color, alpha=0.6)
+        ax_sum.plot(steps, np.arctanh(clip(bar[:, s])) + np.arctanh(clip(actor[:, s])), color=color, alpha=0.6)
 
 
 def main(argv=None) -> int:
