@@ -1,4 +1,4 @@
-"""MJX backend: a batch of Brax / Playground envs as pure, jittable functions.
+"""MJX backend: a batch of Brax / Playground envs (or our ports, ``envs/ports.py``) as pure, jittable functions.
 
 ``reset(key) -> (state, obs)`` and ``step(state, action) -> (state, EnvStep)`` run inside the
 trainer's ``lax.scan``. Auto-reset happens here rather than in Brax's or Playground's
@@ -38,7 +38,12 @@ def upstream_programs(task: Task):
 
 
 def load_upstream(task: Task):
-    """The upstream single env of a task: a Brax env or a Playground env with the JAX impl."""
+    """The upstream single env of a task: a Brax env, a Playground env with the JAX impl, or
+    our own port of a host task."""
+    if task.mjx_port is not None:
+        from envs import ports
+
+        return ports.load(task.mjx_port)
     if task.brax_name is not None:
         from brax import envs as brax_envs
 

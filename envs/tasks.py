@@ -25,18 +25,26 @@ class Task:
     playground_name: str | None = None  # MuJoCo Playground dm_control_suite port
     gymnasium_id: str | None = None  # Gymnasium MuJoCo v5
     dm_control: tuple[str, str] | None = None  # (domain, task) of the dm_control suite
+    mjx_port: str | None = None  # our MJX port of a host task (envs/ports.py)
 
     @property
     def default_backend(self) -> str:
         return self.backends[0]
 
 
-def _gym(name: str, obs: int, act: int) -> Task:
-    return Task(name, ("host",), obs, act, "Gymnasium 1.x MuJoCo v5", gymnasium_id=name)
+def _gym(name: str, obs: int, act: int, ported: bool = False) -> Task:
+    if not ported:
+        return Task(name, ("host",), obs, act, "Gymnasium 1.x MuJoCo v5", gymnasium_id=name)
+    # The host env stays the default, so faithful runs of the paper's tasks do not change.
+    return Task(name, ("host", "mjx"), obs, act,
+                "Gymnasium 1.x MuJoCo v5 (host) / its MJX port (mjx)", gymnasium_id=name, mjx_port=name)
 
 
-def _dmc(name: str, obs: int, act: int, playground: str | None) -> Task:
+def _dmc(name: str, obs: int, act: int, playground: str | None, ported: bool = False) -> Task:
     domain, task = name.split("-")
+    if ported:  # the host env stays the default, as for the Gymnasium ports
+        return Task(name, ("host", "mjx"), obs, act, "dm_control suite (host) / its MJX port (mjx)",
+                    dm_control=(domain, task), mjx_port=name)
     if playground is None:
         return Task(name, ("host",), obs, act, "dm_control suite", dm_control=(domain, task))
     return Task(
@@ -52,11 +60,11 @@ def _brax(name: str, obs: int, act: int) -> Task:
 TASKS: dict[str, Task] = {
     t.name: t
     for t in (
-        _gym("Ant-v5", 105, 8),
-        _gym("HalfCheetah-v5", 17, 6),
-        _gym("Hopper-v5", 11, 3),
-        _gym("Humanoid-v5", 348, 17),
-        _gym("Walker2d-v5", 17, 6),
+        _gym("Ant-v5", 105, 8, ported=True),
+        _gym("HalfCheetah-v5", 17, 6, ported=True),
+        _gym("Hopper-v5", 11, 3, ported=True),
+        _gym("Humanoid-v5", 348, 17, ported=True),
+        _gym("Walker2d-v5", 17, 6, ported=True),
         _gym("InvertedPendulum-v5", 4, 1),
         _dmc("cheetah-run", 17, 6, "CheetahRun"),
         _dmc("hopper-hop", 15, 4, "HopperHop"),
@@ -66,8 +74,8 @@ TASKS: dict[str, Task] = {
         _dmc("humanoid-walk", 67, 21, "HumanoidWalk"),
         _dmc("walker-run", 24, 6, "WalkerRun"),
         _dmc("cartpole-balance", 5, 1, "CartpoleBalance"),
-        _dmc("quadruped-run", 78, 12, None),
-        _dmc("quadruped-walk", 78, 12, None),
+        _dmc("quadruped-run", 78, 12, None, ported=True),
+        _dmc("quadruped-walk", 78, 12, None, ported=True),
         _brax("ant", 27, 8),
         _brax("halfcheetah", 17, 6),
         _brax("hopper", 11, 3),

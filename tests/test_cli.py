@@ -42,7 +42,8 @@ def test_the_headline_command_is_a_real_massive_run():
     assert cfg.total_steps == 5_000_000 and cfg.normalize_obs and cfg.critic_layer_norm
     assert load_config(["env=ant", "parallel_envs=8"]).regime == ""  # CPU-sized: the defaults
     assert load_config(["env=ant", "parallel_envs=1024", "regime="]).ensemble_size == 2  # asked for none
-    assert load_config(["env=Hopper-v5", "parallel_envs=1024"]).regime == ""  # host task: no rule
+    assert load_config(["env=Hopper-v5", "parallel_envs=1024"]).regime == ""  # host by default: no rule
+    assert load_config(["env=Hopper-v5", "backend=mjx", "parallel_envs=1024"]).regime == "massive"  # its port
 
 
 def test_header_says_what_runs_and_warns_on_tiny_or_cpu_sized_runs():

@@ -12,7 +12,7 @@ def test_unknown_task_and_backend_errors_list_choices():
     with pytest.raises(TaskError, match="unknown env 'hoper-v5'; did you mean Hopper-v5"):
         get_task("hoper-v5")
     with pytest.raises(TaskError, match="has no 'mjx' backend; it supports: host"):
-        resolve_backend(get_task("Hopper-v5"), "mjx")
+        resolve_backend(get_task("InvertedPendulum-v5"), "mjx")
     with pytest.raises(TaskError, match="unknown backend 'gpu'"):
         resolve_backend(get_task("ant"), "gpu")
     assert resolve_backend(get_task("cheetah-run"), "") == "mjx"
