@@ -260,18 +260,22 @@ def make_host_train(cfg: Config, obs_size: int, action_size: int, num_envs: int)
     def random_action(state, obs, key):
         return jax.random.uniform(key, (num_envs, action_size), minval=-1.0, maxval=1.0)
 
+    # Both branches return the learner alone: a replay that went through the cond would come
+    # out as a new buffer, and XLA would copy the whole buffer into it (1M rows: 1.35x an update).
     def learn_and_act(state, next_obs, k_learn, k_act):
         state, metrics = core.learn(state, k_learn)
-        return state, core.policy(state, next_obs, k_act), metrics
+        return state.learner, core.policy(state, next_obs, k_act), metrics
 
     def store_and_act(state, next_obs, k_learn, k_act):
-        return state, random_action(state, next_obs, k_act), core.no_metrics(state, k_learn)
+        return state.learner, random_action(state, next_obs, k_act), core.no_metrics(state, k_learn)
 
     def step(state: TrainState, obs, action, env_step, next_obs, learning):
         state = _record(state, obs, action, env_step, cfg.reward_scale)
         key, k_act, k_learn = jax.random.split(state.key, 3)
-        return jax.lax.cond(learning, learn_and_act, store_and_act,
-                            state.replace(key=key), next_obs, k_learn, k_act)
+        state = state.replace(key=key)
+        learner, action, metrics = jax.lax.cond(learning, learn_and_act, store_and_act,
+                                                state, next_obs, k_learn, k_act)
+        return state.replace(learner=learner), action, metrics
 
     def first_action(state: TrainState, obs, learning):
         key, k_act = jax.random.split(state.key)

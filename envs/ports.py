@@ -43,6 +43,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+# dm_control picks a renderer at import (the quadruped port imports it); we never render.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 
 @flax.struct.dataclass
 class PortState:

@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
+
 from conftest import load_tool
 
 
+@pytest.mark.slow
 def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
     benchmark = load_tool("benchmark")
     out = tmp_path / "bench.json"

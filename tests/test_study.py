@@ -1,3 +1,4 @@
+import pytest
 """tools/study.py: cells run in order under one budget; a finished cell is kept with its record,
 a cell cut short is kept apart as partial (never read as a result) and redone next time."""
 
@@ -10,6 +11,7 @@ SMALL = ["parallel_envs=2", "warmup_steps=32", "batch_size=16", "hidden_sizes=[1
          "episode_length=20", "eval_episodes=1", "progress=false"]
 
 
+@pytest.mark.slow
 def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
     study = load_tool("study")
     spec = tmp_path / "tiny.yaml"

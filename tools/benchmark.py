@@ -89,7 +89,9 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
 
     # No regime named: the defaults plus ``overrides`` (not the scale rule's massive preset).
     plain = [] if any(o.startswith("regime=") for o in overrides) else ["regime="]
-    cfg = load_config([f"env={env_name}", f"parallel_envs={envs}", "progress=false", *plain, *overrides])
+    # backend=mjx: a task whose default is the host env (a Gymnasium or quadruped port) runs its port.
+    cfg = load_config([f"env={env_name}", "backend=mjx", f"parallel_envs={envs}", "progress=false",
+                       *plain, *overrides])
     env = make_mjx(env_name, envs)
     trainer = make_mjx_train(cfg, env, env)
     state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
@@ -210,6 +212,33 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
             "total_s": time.perf_counter() - start, "reports": len(reports)}
 
 
+def bench_sbx(ensemble: int, updates: int, batch: int, warmup_steps: int, timed_steps: int) -> dict:
+    """The CPU peer: sbx's SAC (JAX Stable Baselines) on Hopper-v5 with ``ensemble`` critics,
+    ``updates`` gradient steps per env step, batch ``batch``, its 1M-row replay. sbx is not a
+    dependency: install it in a separate virtualenv (docs/benchmarks.md says how). Steady state
+    is the second ``learn`` call (the first one compiles); its time includes sbx's own
+    Gymnasium env step, a few per cent of an env step of 20 updates."""
+    try:
+        from sbx import SAC
+    except ImportError as err:
+        raise SystemExit(f"error: --modes sbx needs sbx-rl ({err}); see docs/benchmarks.md") from err
+    import gymnasium as gym
+
+    model = SAC("MlpPolicy", gym.make("Hopper-v5"), batch_size=batch, gradient_steps=updates,
+                train_freq=1, learning_starts=warmup_steps, buffer_size=1_000_000, seed=0,
+                policy_kwargs={"n_critics": ensemble, "net_arch": [256, 256]}, verbose=0)
+    start = time.perf_counter()
+    model.learn(total_timesteps=warmup_steps + 20)  # compiles the update
+    first = time.perf_counter() - start
+    start = time.perf_counter()
+    model.learn(total_timesteps=timed_steps, reset_num_timesteps=False)
+    elapsed = time.perf_counter() - start
+    return {"kind": "sbx-sac", "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
+            "seeds": 1, "batch_size": batch, "compile_s": first, "chunk_s": elapsed,
+            "updates_per_s_per_seed": updates * timed_steps / elapsed,
+            "updates_per_s_total": updates * timed_steps / elapsed}
+
+
 def markdown(results: list[dict]) -> str:
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
              "| updates/s total | compile s | peak MiB |",
@@ -231,13 +260,16 @@ def markdown(results: list[dict]) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="CPU-sized: 2-8 envs, short chunks")
-    parser.add_argument("--envs", default="ant,cheetah-run,humanoid-run")
+    parser.add_argument("--envs", help="comma list of tasks (default ant,cheetah-run,humanoid-run; "
+                        "--quick cartpole-balance); host-default tasks with an MJX port run the port")
     parser.add_argument("--parallel", help="comma list of envs per seed (default 256,1024,4096; --quick 2,8)")
     parser.add_argument("--modes", default="massive,peer,faithful",
                         help="comma list of: massive (ours + env_only), peer (Brax SAC beside ours "
                              "at N = 2), faithful, preset (regime=massive as trained, --seeds vmapped "
                              "seeds), pair (Brax SAC and ours, both with our massive preset's "
-                             "learner settings, U = 8, batch 512)")
+                             "learner settings, U = 8, batch 512), sbx (sbx's SAC beside ours at "
+                             "N = 10, UTD 20, batch 256, 1M-row replay, Hopper-v5 sizes; needs sbx-rl), "
+                             "replay (the host update at N = 2, UTD 1 with a 1k- and a 1M-row replay)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
@@ -245,10 +277,10 @@ def main(argv=None) -> int:
 
     results, began = [], time.perf_counter()
     if args.quick:
-        envs, parallel, iters, repeats, steps = ["cartpole-balance"], [2, 8], 20, 3, 10
+        envs, parallel, iters, repeats, steps = (args.envs or "cartpole-balance").split(","), [2, 8], 20, 3, 10
         faithful = [(2, 1, 1), (10, 20, 1), (10, 20, 2)]
     else:
-        envs, parallel, iters, repeats, steps = args.envs.split(","), [256, 1024, 4096], 100, 5, 50
+        envs, parallel, iters, repeats, steps = (args.envs or "ant,cheetah-run,humanoid-run").split(","), [256, 1024, 4096], 100, 5, 50
         faithful = [(2, 1, 1), (2, 1, 10), (10, 20, 1), (10, 20, 10)]
     if args.parallel:
         parallel = [int(p) for p in args.parallel.split(",")]
@@ -291,6 +323,27 @@ def main(argv=None) -> int:
                 results.append(bench_massive(name, n, max(iters // 4, 2), repeats,
                                              ("regime=massive", f"seeds={seeds}")))
                 print(json.dumps(results[-1]), flush=True)
+    if "replay" in modes:  # the host path's update at N = 2, UTD 1, one seed: 1k vs 1M rows
+        pair = {}
+        for _ in range(2):  # interleaved, so a noisy neighbour hits both sizes alike
+            for rows in (1_000, 1_000_000):
+                row = bench_faithful(11, 3, 2, 1, 1, 50 if args.quick else 200, repeats, buffer=rows)
+                pair.setdefault(rows, []).append(row["updates_per_s_per_seed"])
+        for rows, rates in pair.items():
+            results.append({**row, "buffer_rows": rows, "updates_per_s_per_seed": statistics.median(rates),
+                            "updates_per_s_total": statistics.median(rates)})
+        results[-1]["cost_over_1k_rows"] = results[-2]["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
+        print(json.dumps(results[-2:]), flush=True)
+    if "sbx" in modes:  # ours (SAC rule and DEA) and sbx's SAC, same settings, one process
+        sbx_steps = 20 if args.quick else 100
+        for algo in ("sac", "dea"):
+            results.append(bench_faithful(11, 3, 10, 20, 1, sbx_steps, repeats, buffer=1_000_000,
+                                          overrides=(f"algo={algo}",)))
+            print(json.dumps(results[-1]), flush=True)
+        results.append(bench_sbx(10, 20, 256, 300, sbx_steps * repeats))
+        for row in results[-3:-1]:
+            row["over_sbx"] = row["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
+        print(json.dumps(results[-1]), flush=True)
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)
