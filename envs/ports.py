@@ -285,6 +285,7 @@ class QuadrupedPort:
         stage = model.sensor_needstage[np.repeat(np.arange(model.nsensor), model.sensor_dim)]
         self.acc_stage = jnp.asarray(stage == int(mujoco.mjtStage.mjSTAGE_ACC))
         self.init_qpos = jnp.asarray(model.qpos0)
+        self.floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         low, high = model.actuator_ctrlrange.T
         self.ctrl_low, self.ctrl_high = jnp.asarray(low), jnp.asarray(high)
         self.action_size = model.nu
@@ -317,17 +318,20 @@ class QuadrupedPort:
         return fresh.replace(sensordata=jnp.where(self.acc_stage, data.sensordata, fresh.sensordata))
 
     def _lowest_free_height(self, orientation):
-        """The first height, from 0 up in 1 cm steps, at which no geom touches another."""
+        """dm_control's search: the first height, from 0 up in 1 cm steps, at which no geom
+        touches another. Raising the body by z adds z to the distance of every geom to the
+        (horizontal) floor and leaves the others alone (no pair touches at qpos0, or the
+        search would never end), so one collision pass at z = 0 gives the answer: the
+        smallest k with every floor distance at height 0.01·k at least its contact margin.
+        A loop of collision passes would cost ~90 here, and under a vmap over seeds every
+        env step pays for a reset's branch."""
         from mujoco import mjx
 
-        def touching(z):
-            qpos = self.init_qpos.at[self.root_qpos + 2].set(z).at[self.root_qpos + 3:self.root_qpos + 7].set(orientation)
-            data = mjx.fwd_position(self.model, mjx.make_data(self.model).replace(qpos=qpos))
-            contact = _derived(data, "contact")
-            return jnp.any(contact.dist < contact.includemargin)
-
-        k = jax.lax.while_loop(lambda k: touching(0.01 * k), lambda k: k + 1, 0)
-        return 0.01 * k
+        qpos = self.init_qpos.at[self.root_qpos + 2].set(0.0).at[self.root_qpos + 3:self.root_qpos + 7].set(orientation)
+        contact = _derived(mjx.fwd_position(self.model, mjx.make_data(self.model).replace(qpos=qpos)), "contact")
+        with_floor = jnp.any(contact.geom == self.floor, axis=1)
+        gap = jnp.min(jnp.where(with_floor, contact.dist - contact.includemargin, jnp.inf))
+        return 0.01 * jnp.maximum(jnp.ceil(-gap / 0.01 - 1e-4), 0.0)
 
     def state_from(self, qpos, qvel, act=None) -> PortState:
         """The state dm_control's reset leaves at ``qpos``/``qvel``: ``mj_forward``."""
