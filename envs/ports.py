@@ -68,6 +68,8 @@ class GymnasiumTerms:
     healthy_reward: float = 0.0
     terminates: bool = False
     skip_qpos: int = 1  # leading qpos entries left out of the observation (x, or x and y)
+    body_obs: bool = False  # Humanoid also observes cinert, cvel and qfrc_actuator
+    contact_obs: bool = False  # Ant and Humanoid observe cfrc_ext of every body but the world
     clip_qvel: float | None = None  # Hopper and Walker2d clip velocities to ±10 in the obs
     healthy_z: tuple[float, float] = (-np.inf, np.inf)
     healthy_angle: tuple[float, float] = (-np.inf, np.inf)  # qpos[2] for the planar walkers
@@ -96,10 +98,11 @@ GYMNASIUM: dict[str, GymnasiumTerms] = {
     "HalfCheetah-v5": GymnasiumTerms("half_cheetah.xml", 5, 1.0, 0.1, 0.1, normal_qvel_noise=True),
     "Ant-v5": GymnasiumTerms(
         "ant.xml", 5, 1.0, 0.5, 0.1, normal_qvel_noise=True, healthy_reward=1.0, terminates=True,
-        skip_qpos=2, healthy_z=(0.2, 1.0), z_inclusive=True, position="torso",
+        skip_qpos=2, contact_obs=True, healthy_z=(0.2, 1.0), z_inclusive=True, position="torso",
         contact_weight=5e-4, contact_force_range=(-1.0, 1.0)),
     "Humanoid-v5": GymnasiumTerms(
         "humanoid.xml", 5, 1.25, 0.1, 1e-2, healthy_reward=5.0, terminates=True, skip_qpos=2,
+        body_obs=True, contact_obs=True,
         healthy_z=(1.0, 2.0), position="com", contact_weight=5e-7, contact_cost_max=10.0,
         solver_override="newton"),
 }
@@ -179,10 +182,10 @@ class GymnasiumPort:
         t = self.terms
         qvel = data.qvel if t.clip_qvel is None else jnp.clip(data.qvel, -t.clip_qvel, t.clip_qvel)
         parts = [data.qpos[t.skip_qpos:], qvel]
-        if self.name == "Humanoid-v5":
+        if t.body_obs:
             cinert, cvel = _derived(data, "cinert"), _derived(data, "cvel")
             parts += [cinert[1:].ravel(), cvel[1:].ravel(), data.qfrc_actuator[6:]]
-        if t.skip_qpos == 2:  # Ant and Humanoid observe the external forces on every body
+        if t.contact_obs:
             parts.append(self._contact_forces(data)[1:].ravel())
         return jnp.concatenate(parts)
 
@@ -190,13 +193,15 @@ class GymnasiumPort:
         t = self.terms
         if not t.terminates:
             return jnp.array(True)
+        # A free-joint body (x and y left out of the obs) has its height at qpos[2]; the planar
+        # walkers (rootx, rootz, rooty) at qpos[1], with the torso's pitch at qpos[2].
         z = data.qpos[2] if t.skip_qpos == 2 else data.qpos[1]
-        if t.z_inclusive:
+        if t.z_inclusive:  # Ant: a closed interval and a finite state
             ok = (t.healthy_z[0] <= z) & (z <= t.healthy_z[1])
             state = jnp.concatenate([data.qpos, data.qvel])
             return ok & jnp.all(jnp.isfinite(state))
         ok = (t.healthy_z[0] < z) & (z < t.healthy_z[1])
-        if t.skip_qpos == 1:
+        if t.skip_qpos == 1:  # the planar walkers' pitch
             angle = data.qpos[2]
             ok &= (t.healthy_angle[0] < angle) & (angle < t.healthy_angle[1])
         if t.healthy_state is not None:

@@ -187,7 +187,7 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         colors = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4))
         fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
         for run in env_runs:
-            label, color = run["label"], colors[run["label"]]
+            color = colors[run["label"]]
             steps, values = series(run, "eval/return")
             if len(steps):
                 axes[0].plot(steps, np.nanmean(values, axis=1), color=color)
