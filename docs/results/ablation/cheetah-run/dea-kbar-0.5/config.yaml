@@ -36,7 +36,7 @@ action_repeat: 0
 eval_every: 8333
 eval_episodes: 10
 log_every: 4166
-out_dir: /work/main/docs/results/ablation/cheetah-run/dea-kbar-0.5.running
+out_dir: docs/results/ablation/cheetah-run/dea-kbar-0.5.running
 progress: true
 compile_cache: 'on'
 checkpoint_every: 0
