@@ -118,43 +118,60 @@ def gymnasium_model(name: str):
     return mujoco.MjModel.from_xml_path(path)
 
 
-def _ctrl(action, low, high):
-    """[−1, 1] → the actuators' ``ctrlrange``, as the host backend maps actions."""
-    return low + 0.5 * (jnp.clip(action, -1.0, 1.0) + 1.0) * (high - low)
+class _Port:
+    """What both kinds of port share: the model on MJX, actions mapped to ``ctrlrange``, and
+    the state a CPU env's reset leaves at given ``qpos``/``qvel`` (``state_from``, jitted)."""
+
+    def _set_model(self, model) -> None:
+        from mujoco import mjx
+
+        self.mj_model, self.model = model, mjx.put_model(model)
+        self.init_qpos = jnp.asarray(model.qpos0)
+        self.nq, self.nv, self.na, self.action_size = model.nq, model.nv, model.na, model.nu
+        low, high = model.actuator_ctrlrange.T
+        self.ctrl_low, self.ctrl_high = jnp.asarray(low), jnp.asarray(high)
+        self.state_from = jax.jit(self._state_from)
+
+    def ctrl(self, action):
+        """[−1, 1] → the actuators' ``ctrlrange``, as the host backend maps actions."""
+        return self.ctrl_low + 0.5 * (jnp.clip(action, -1.0, 1.0) + 1.0) * (self.ctrl_high - self.ctrl_low)
+
+    def _forward(self, qpos, qvel, act=None):
+        """``mj_forward`` at the given state (``act`` zero unless given)."""
+        from mujoco import mjx
+
+        qpos = jnp.asarray(qpos, jnp.float32)
+        act = jnp.zeros(self.na) if act is None else jnp.asarray(act, jnp.float32)
+        data = mjx.make_data(self.model).replace(qpos=qpos, qvel=jnp.asarray(qvel, jnp.float32), act=act)
+        # MJX's kinematics writes normalised quaternions back into qpos; MuJoCo's does not, and
+        # Gymnasium's first observation shows the noisy, unnormalised free-joint quaternion.
+        return mjx.forward(self.model, data).replace(qpos=qpos)
+
+    def _state_from(self, qpos, qvel, act=None) -> PortState:
+        """The state the CPU env's reset leaves at ``qpos``/``qvel`` (Gymnasium's ``set_state``,
+        dm_control's ``reset_context``): one ``mj_forward``, no reward, not done."""
+        data = self._forward(qpos, qvel, act)
+        zero = jnp.zeros(())
+        return PortState(data, self.observation(data), zero, zero)
 
 
-class GymnasiumPort:
+class GymnasiumPort(_Port):
     """One Gymnasium MuJoCo v5 task on MJX."""
 
     def __init__(self, name: str):
         import mujoco
-        from mujoco import mjx
 
         self.name, self.terms = name, GYMNASIUM[name]
         model = gymnasium_model(name)
         if self.terms.solver_override == "newton":
             model.opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-        self.mj_model = model
-        self.model = mjx.put_model(model)
+        self._set_model(model)
         self.dt = float(model.opt.timestep) * self.terms.frame_skip
-        self.init_qpos = jnp.asarray(model.qpos0)
-        self.nq, self.nv = model.nq, model.nv
-        low, high = model.actuator_ctrlrange.T
-        self.ctrl_low, self.ctrl_high = jnp.asarray(low), jnp.asarray(high)
         self.body_mass = jnp.asarray(model.body_mass)
-        self.action_size = model.nu
         probe = jax.eval_shape(lambda: self.observation(self._forward(self.init_qpos, jnp.zeros(self.nv))))
         self.observation_size = int(probe.shape[0])
-        self.state_from = jax.jit(self._state_from)
 
     # -- physics ---------------------------------------------------------------------------
-    def _forward(self, qpos, qvel):
-        from mujoco import mjx
-
-        data = mjx.forward(self.model, mjx.make_data(self.model).replace(qpos=qpos, qvel=qvel))
-        # MJX's kinematics writes normalised quaternions back into qpos; MuJoCo's does not, and
-        # Gymnasium's first observation shows the noisy, unnormalised free-joint quaternion.
-        return data.replace(qpos=qpos)
 
     def _simulate(self, data, ctrl):
         from mujoco import mjx
@@ -220,9 +237,6 @@ class GymnasiumPort:
         return t.forward_weight * velocity + t.healthy_reward * healthy - cost, healthy
 
     # -- the env ---------------------------------------------------------------------------
-    def ctrl(self, action):
-        return _ctrl(action, self.ctrl_low, self.ctrl_high)
-
     def reset(self, key) -> PortState:
         k_pos, k_vel = jax.random.split(key)
         s = self.terms.reset_noise
@@ -232,12 +246,6 @@ class GymnasiumPort:
         else:
             qvel = jax.random.uniform(k_vel, (self.nv,), minval=-s, maxval=s)
         return self._state_from(qpos, qvel)
-
-    def _state_from(self, qpos, qvel) -> PortState:
-        """The state Gymnasium's ``set_state(qpos, qvel)`` leaves (used by reset and the tests)."""
-        data = self._forward(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32))
-        zero = jnp.zeros(())
-        return PortState(data, self.observation(data), zero, zero)
 
     def step(self, state: PortState, action) -> PortState:
         ctrl = self.ctrl(action)
@@ -257,7 +265,7 @@ def linear_tolerance(x, lower, margin, value_at_margin):
 QUADRUPED_SPEED = {"quadruped-walk": 0.5, "quadruped-run": 5.0}
 
 
-class QuadrupedPort:
+class QuadrupedPort(_Port):
     """dm_control's quadruped-walk / quadruped-run (the ``Move`` task) on MJX."""
 
     SUBSTEPS = 4  # control timestep 0.02 s over the model's 0.005 s
@@ -266,13 +274,12 @@ class QuadrupedPort:
     def __init__(self, name: str):
         import mujoco
         from dm_control.suite import common, quadruped
-        from mujoco import mjx
 
         self.name, self.speed = name, QUADRUPED_SPEED[name]
         # The suite's own model for Move: floor sized to the distance a run can cover.
         xml = quadruped.make_model(floor_size=self.TIME_LIMIT_S * self.speed)
         model = mujoco.MjModel.from_xml_string(xml, common.ASSETS)
-        self.mj_model, self.model = model, mjx.put_model(model)
+        self._set_model(model)
         hinge = np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)[0]
         self.hinge_qpos, self.hinge_qvel = model.jnt_qposadr[hinge], model.jnt_dofadr[hinge]
         self.torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
@@ -289,15 +296,8 @@ class QuadrupedPort:
         self.force_torque = rows(S.mjSENS_FORCE, S.mjSENS_TORQUE)
         stage = model.sensor_needstage[np.repeat(np.arange(model.nsensor), model.sensor_dim)]
         self.acc_stage = jnp.asarray(stage == int(mujoco.mjtStage.mjSTAGE_ACC))
-        self.init_qpos = jnp.asarray(model.qpos0)
         self.floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        low, high = model.actuator_ctrlrange.T
-        self.ctrl_low, self.ctrl_high = jnp.asarray(low), jnp.asarray(high)
-        self.action_size = model.nu
         self.observation_size = len(self.hinge_qpos) * 2 + model.na + 3 + 1 + len(self.imu) + len(self.force_torque)
-
-    def ctrl(self, action):
-        return _ctrl(action, self.ctrl_low, self.ctrl_high)
 
     def observation(self, data):
         """The suite's observation dict flattened in its order: egocentric state, torso
@@ -338,26 +338,12 @@ class QuadrupedPort:
         gap = jnp.min(jnp.where(with_floor, contact.dist - contact.includemargin, jnp.inf))
         return 0.01 * jnp.maximum(jnp.ceil(-gap / 0.01 - 1e-4), 0.0)
 
-    def state_from(self, qpos, qvel, act=None) -> PortState:
-        """The state dm_control's reset leaves at ``qpos``/``qvel``: ``mj_forward``."""
-        return self._state_from(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32),
-                                jnp.zeros(self.mj_model.na) if act is None else jnp.asarray(act, jnp.float32))
-
-    @functools.partial(jax.jit, static_argnums=0)
-    def _state_from(self, qpos, qvel, act):
-        from mujoco import mjx
-
-        data = mjx.forward(self.model, mjx.make_data(self.model).replace(qpos=qpos, qvel=qvel, act=act))
-        data = data.replace(qpos=qpos)  # as in GymnasiumPort: MuJoCo leaves qpos as set
-        zero = jnp.zeros(())
-        return PortState(data, self.observation(data), zero, zero)
-
     def reset(self, key) -> PortState:
         orientation = jax.random.normal(key, (4,))
         orientation = orientation / jnp.linalg.norm(orientation)
         qpos = self.init_qpos.at[self.root_qpos + 3:self.root_qpos + 7].set(orientation)
         qpos = qpos.at[self.root_qpos + 2].set(self._lowest_free_height(orientation))
-        return self._state_from(qpos, jnp.zeros(self.mj_model.nv), jnp.zeros(self.mj_model.na))
+        return self._state_from(qpos, jnp.zeros(self.nv))
 
     def step(self, state: PortState, action) -> PortState:
         from mujoco import mjx
