@@ -324,13 +324,15 @@ def main(argv=None) -> int:
                                              ("regime=massive", f"seeds={seeds}")))
                 print(json.dumps(results[-1]), flush=True)
     if "replay" in modes:  # the host path's update at N = 2, UTD 1, one seed: 1k vs 1M rows
-        pair = {}
+        runs = {}
         for _ in range(2):  # interleaved, so a noisy neighbour hits both sizes alike
             for rows in (1_000, 1_000_000):
-                row = bench_faithful(11, 3, 2, 1, 1, 50 if args.quick else 200, repeats, buffer=rows)
-                pair.setdefault(rows, []).append(row["updates_per_s_per_seed"])
-        for rows, rates in pair.items():
-            results.append({**row, "buffer_rows": rows, "updates_per_s_per_seed": statistics.median(rates),
+                runs.setdefault(rows, []).append(
+                    bench_faithful(11, 3, 2, 1, 1, 50 if args.quick else 200, repeats, buffer=rows))
+        for rows, rows_runs in runs.items():  # the size's first run, its rate the median of all
+            rates = [r["updates_per_s_per_seed"] for r in rows_runs]
+            results.append({**rows_runs[0], "buffer_rows": rows, "rates_per_run": rates,
+                            "updates_per_s_per_seed": statistics.median(rates),
                             "updates_per_s_total": statistics.median(rates)})
         results[-1]["cost_over_1k_rows"] = results[-2]["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
         print(json.dumps(results[-2:]), flush=True)
