@@ -67,8 +67,9 @@ class MjxDriver:
 
         task = get_task(cfg.env)
         local = parallel.local_config(cfg, spread.devices)  # one device's slice under "data"
-        env = MjxVecEnv(task, local.parallel_envs, **task_lengths(cfg))
-        eval_env = MjxVecEnv(task, cfg.eval_episodes, **task_lengths(cfg))
+        lengths = task_lengths(cfg) | {"seeds_axis": spread.seeds_axis}
+        env = MjxVecEnv(task, local.parallel_envs, **lengths)
+        eval_env = MjxVecEnv(task, cfg.eval_episodes, **lengths)
         trainer = make_mjx_train(local, env, eval_env, spread.axis_name)
         self.cfg, self.spread = cfg, spread
         keys = spread.init_keys(seed_keys(cfg))
@@ -76,7 +77,8 @@ class MjxDriver:
         self._chunk = programs.lazy_flat("chunk", spread.per_seed(trainer.chunk, shared=2),
                                          donate_state=True, returns_state=True)
         if spread.data:  # the parameters are replicated: evaluate device 0's copy
-            self._evaluate = programs.lazy("evaluate", jax.jit(jax.vmap(trainer.evaluate)))
+            self._evaluate = programs.lazy("evaluate", jax.jit(parallel.map_seeds(
+                trainer.evaluate, spread.local_seeds, seeded=2)))
         else:
             self._evaluate = programs.lazy_flat("evaluate", spread.per_seed(trainer.evaluate, seeded=2))
 

@@ -22,12 +22,33 @@ import os
 from typing import Any, Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from dea_mjx.config import Config, ConfigError
 
 AXIS = "devices"
+SEEDS = "seeds"  # the vmapped seed axis: env steps reduce "did any env finish?" over it
+
+
+def map_seeds(fn: Callable, seeds: int, seeded: int = 1, shared: int = 0) -> Callable:
+    """``fn`` over a leading seed axis of ``seeds`` entries in its first ``seeded`` arguments
+    (the ``shared`` ones after them are the same for every seed).
+
+    Several seeds: ``vmap`` with axis name ``SEEDS``. One seed: ``fn`` on the arrays without
+    that axis, the axis put back on the outputs: XLA on CPU runs reductions over the middle
+    axis of a ``[1, B, F]`` array ~10x slower than over ``[B, F]`` (measured: LayerNorm's
+    parameter gradients; a massive-preset update of one seed took 2x as long under
+    ``vmap``), and an unbatched predicate keeps every ``lax.cond`` a real branch."""
+    if seeds > 1:
+        return jax.vmap(fn, in_axes=(0,) * seeded + (None,) * shared, axis_name=SEEDS)
+
+    def squeezed(*args):
+        args = [jax.tree.map(lambda x: x[0], a) for a in args[:seeded]] + list(args[seeded:])
+        return jax.tree.map(lambda x: jnp.asarray(x)[None], fn(*args))
+
+    return squeezed
 
 
 def maybe_initialize_distributed() -> None:
@@ -103,9 +124,13 @@ class Spread:
         self.data = cfg.device_strategy == "data" and devices > 1
         self.mesh = make_mesh(devices) if devices > 1 else None
         self.axis_name = AXIS if self.data else None
+        # Seeds in one device's program: all of them under data, a D-th under seeds.
+        self.local_seeds = cfg.seeds if self.data else cfg.seeds // devices
+        # The name a program's env steps reduce their reset predicate over (None: one seed).
+        self.seeds_axis = SEEDS if self.local_seeds > 1 else None
 
     def per_seed(self, fn: Callable, seeded: int = 1, shared: int = 0) -> Callable:
-        mapped = jax.vmap(fn, in_axes=(0,) * seeded + (None,) * shared)
+        mapped = map_seeds(fn, self.local_seeds, seeded, shared)
         if self.mesh is None:
             return mapped
         body = mapped

@@ -14,10 +14,10 @@ __all__ = ["BACKENDS", "TASKS", "EnvStep", "MjxVecEnv", "Task", "TaskError", "ge
 
 
 def make_mjx(name: str, num_envs: int, episode_length: int | None = None,
-             action_repeat: int | None = None) -> MjxVecEnv:
+             action_repeat: int | None = None, seeds_axis: str | None = None) -> MjxVecEnv:
     task = get_task(name)
     resolve_backend(task, "mjx")
-    return MjxVecEnv(task, num_envs, episode_length, action_repeat)
+    return MjxVecEnv(task, num_envs, episode_length, action_repeat, seeds_axis)
 
 
 def make_host(name: str, seeds: list[int], episode_length: int | None = None,

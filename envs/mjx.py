@@ -65,11 +65,17 @@ def _strongly_typed(tree):
 
 
 class MjxVecEnv:
-    """``num_envs`` copies of one MJX task, stepped together with ``vmap``."""
+    """``num_envs`` copies of one MJX task, stepped together with ``vmap``.
+
+    ``seeds_axis``: the name of the ``vmap`` axis the caller maps seeds over, if any (one env
+    batch per seed). A step then resets when an env of *any* seed finished: one predicate for
+    all seeds keeps the reset a real branch, where a per-seed (batched) predicate would turn
+    ``lax.cond`` into a select that computes a full reset on every step."""
 
     def __init__(self, task: Task, num_envs: int, episode_length: int | None = None,
-                 action_repeat: int | None = None):
+                 action_repeat: int | None = None, seeds_axis: str | None = None):
         self.task = task
+        self.seeds_axis = seeds_axis
         self.env, step_one, reset_one = upstream_programs(task)
         self.num_envs = num_envs
         self.episode_length = episode_length or task.episode_length
@@ -131,7 +137,10 @@ class MjxVecEnv:
             pick = lambda f, o: jnp.where(finished.reshape((-1,) + (1,) * (o.ndim - 1)), f, o)
             return jax.tree.map(pick, fresh, inner)
 
-        inner = _strongly_typed(jax.lax.cond(jnp.any(finished), with_reset, lambda inner: inner, inner))
+        any_finished = jnp.any(finished)
+        if self.seeds_axis is not None:  # the same for every seed: the cond stays a branch
+            any_finished = jax.lax.psum(any_finished.astype(jnp.int32), self.seeds_axis) > 0
+        inner = _strongly_typed(jax.lax.cond(any_finished, with_reset, lambda inner: inner, inner))
         new_state = MjxState(
             inner=inner,
             key=jnp.where(finished[:, None], keys, state.key),

@@ -153,3 +153,44 @@ def test_a_catalogue_task_trains_on_mjx():
     env = make_mjx("walker-walk", num_envs=2)
     state, obs = jax.jit(env.reset)(jax.random.PRNGKey(0))
     assert obs.shape == (2, get_task("walker-walk").obs_size)
+
+
+def vmapped_steps(env, n_steps, axis_name=None):
+    """``n_steps`` steps of two seeds' env batches under ``vmap`` (zero actions)."""
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    state, _ = jax.vmap(env.reset)(keys)
+    step = jax.jit(jax.vmap(env.step, axis_name=axis_name))
+    out = []
+    for _ in range(n_steps):
+        state, env_step = step(state, np.zeros((2, env.num_envs, env.action_size), np.float32))
+        out.append(env_step)
+    return out
+
+
+def test_under_a_seeds_vmap_the_reset_runs_only_when_an_env_finished():
+    # A batched predicate turns lax.cond into a select that computes both branches: without
+    # the seeds axis every step under vmap pays a full reset; with it, only steps where an env
+    # of some seed finished do, and the steps are the same.
+    counts = {}
+
+    def counting(env, name):
+        reset_all = env._reset_all
+
+        def counted(keys):
+            jax.debug.callback(lambda: counts.__setitem__(name, counts.get(name, 0) + 1))
+            return reset_all(keys)
+
+        env._reset_all = counted
+        return env
+
+    named = counting(make_mjx("cartpole-balance", 2, episode_length=4, seeds_axis="seeds"), "named")
+    plain = counting(make_mjx("cartpole-balance", 2, episode_length=4), "plain")
+    counts.clear()  # the resets of the initial states
+    steps_named = vmapped_steps(named, 6, axis_name="seeds")
+    steps_plain = vmapped_steps(plain, 6)
+    # (A callback under vmap may fire once per seed: counts are calls, not steps.)
+    assert 1 <= counts.get("named", 0) <= 2  # step 4 alone truncates episodes: one reset
+    assert counts["plain"] >= 6  # computed on every one of the six steps
+    for a, b in zip(steps_named, steps_plain):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

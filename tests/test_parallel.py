@@ -82,3 +82,27 @@ def test_bad_device_layouts_are_one_line_errors():
         parallel.check_divisible(load_config(["env=Hopper-v5", "device_strategy=data", "parallel_envs=2"]), 2, "host")
     with pytest.raises(ConfigError, match="only 1 cpu device"):
         parallel.device_count(load_config(["devices=4"]))
+
+
+def test_map_seeds_binds_the_seeds_axis_and_runs_one_seed_without_a_batch_axis():
+    import jax
+    import jax.numpy as jnp
+
+    from dea_mjx import parallel
+
+    def per_seed(x, shift):  # psum over the seeds axis where there is one
+        total = jax.lax.psum(x.sum(), parallel.SEEDS) if x.ndim == 1 else x.sum()
+        return {"total": total + shift, "one": 1.0}
+
+    two = jax.jit(parallel.map_seeds(per_seed, 2, shared=1))(jnp.arange(6.0).reshape(2, 3), 1.0)
+    np.testing.assert_array_equal(two["total"], [16.0, 16.0])  # 0+..+5 over both seeds, + 1
+    seen = []
+
+    def one_seed(x, shift):
+        seen.append(x.shape)  # traced without the seed axis
+        return {"total": x.sum() + shift, "one": 1.0}
+
+    one = jax.jit(parallel.map_seeds(one_seed, 1, shared=1))(jnp.arange(3.0)[None], 1.0)
+    assert seen == [(3,)]
+    np.testing.assert_array_equal(one["total"], [4.0])
+    assert one["one"].shape == (1,)  # python scalars come back with the seed axis too

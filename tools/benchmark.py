@@ -84,6 +84,7 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
     from dea_mjx import buffer
     from dea_mjx.config import load_config
     from dea_mjx.drivers import seed_keys
+    from dea_mjx.parallel import Spread
     from dea_mjx.train import make_mjx_train
     from envs import make_mjx
 
@@ -92,13 +93,15 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
     # backend=mjx: a task whose default is the host env (a Gymnasium or quadruped port) runs its port.
     cfg = load_config([f"env={env_name}", "backend=mjx", f"parallel_envs={envs}", "progress=false",
                        *plain, *overrides])
-    env = make_mjx(env_name, envs)
+    spread = Spread(cfg, 1)  # the seeds mapped as training maps them
+    env = make_mjx(env_name, envs, seeds_axis=spread.seeds_axis)
     trainer = make_mjx_train(cfg, env, env)
-    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
+    state = jax.jit(spread.per_seed(trainer.init))(seed_keys(cfg))
+    chunk_all = spread.per_seed(trainer.chunk, shared=2)
 
     @partial(jax.jit, donate_argnums=0)
     def chunk(state, n):
-        return jax.vmap(trainer.chunk, in_axes=(0, None, None))(state, n, jnp.bool_(True))
+        return chunk_all(state, n, jnp.bool_(True))
 
     box = {"state": state}
 
@@ -126,14 +129,16 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
     action), ``steps`` calls per timed chunk; ``overrides`` are extra ``key=value`` settings."""
     from dea_mjx.config import load_config
     from dea_mjx.drivers import seed_keys
+    from dea_mjx.parallel import Spread
     from dea_mjx.train import make_host_train
     from envs.types import EnvStep
 
     cfg = load_config(["env=Hopper-v5", f"ensemble_size={ensemble}", f"updates_per_step={updates}",
                        f"seeds={seeds}", f"batch_size={batch}", f"buffer_size={buffer}", *overrides])
     trainer = make_host_train(cfg, obs_size, action_size, 1)
-    state = jax.jit(jax.vmap(trainer.init))(seed_keys(cfg))
-    step_fn = jax.jit(jax.vmap(trainer.step, in_axes=(0,) * 5 + (None,)), donate_argnums=0)
+    spread = Spread(cfg, 1)  # the seeds mapped as training maps them
+    state = jax.jit(spread.per_seed(trainer.init))(seed_keys(cfg))
+    step_fn = jax.jit(spread.per_seed(trainer.step, seeded=5, shared=1), donate_argnums=0)
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(seeds, 1, obs_size)).astype(np.float32)
     action = np.zeros((seeds, 1, action_size), np.float32)
