@@ -105,6 +105,13 @@ class MjxDriver:
         return int(np.asarray(self.state.learner.step).reshape(-1)[0])
 
 
+def host_step(spread: parallel.Spread, trainer):
+    """The host path's per-env-step program over every seed. Always under ``vmap``, one seed
+    too: without it, XLA on CPU copied the whole replay around the step's learning ``cond``
+    on every call (1M rows: 14 instead of 124 updates/s at N = 2, UTD 1)."""
+    return spread.per_seed(trainer.step, seeded=5, shared=1, squeeze=False)
+
+
 class HostDriver:
     """CPU MuJoCo envs in Python; the learner jitted, one call per env step for every seed."""
 
@@ -125,8 +132,7 @@ class HostDriver:
         self.cfg, self.S, self.E = cfg, S, E
         keys = spread.place_seeds(seed_keys(cfg))
         self.state = programs.compile("init", jax.jit(spread.per_seed(trainer.init)), keys)(keys)
-        self._step = programs.lazy("step", jax.jit(spread.per_seed(trainer.step, seeded=5, shared=1),
-                                                   donate_argnums=0))
+        self._step = programs.lazy("step", jax.jit(host_step(spread, trainer), donate_argnums=0))
         self._first = programs.lazy("first_action", jax.jit(spread.per_seed(trainer.first_action,
                                                                             seeded=2, shared=1)))
         self._greedy = programs.lazy("evaluate", jax.jit(spread.per_seed(trainer.greedy, seeded=2)))

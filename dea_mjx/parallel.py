@@ -32,21 +32,21 @@ AXIS = "devices"
 SEEDS = "seeds"  # the vmapped seed axis: env steps reduce "did any env finish?" over it
 
 
-def map_seeds(fn: Callable, seeds: int, seeded: int = 1, shared: int = 0) -> Callable:
+def map_seeds(fn: Callable, seeds: int, seeded: int = 1, shared: int = 0, squeeze: bool = True) -> Callable:
     """``fn`` over a leading seed axis of ``seeds`` entries in its first ``seeded`` arguments
     (the ``shared`` ones after them are the same for every seed).
 
-    Several seeds: ``vmap`` with axis name ``SEEDS``. One seed: ``fn`` on the arrays without
-    that axis, the axis put back on the outputs: XLA on CPU runs reductions over the middle
-    axis of a ``[1, B, F]`` array ~10x slower than over ``[B, F]`` (measured: LayerNorm's
-    parameter gradients; a massive-preset update of one seed took 2x as long under
-    ``vmap``), and an unbatched predicate keeps every ``lax.cond`` a real branch."""
-    if seeds > 1:
+    Several seeds: ``vmap`` with axis name ``SEEDS``. One seed (with ``squeeze``): ``fn`` on
+    the arrays without that axis, the axis put back on the outputs: XLA on CPU runs
+    reductions over the middle axis of a ``[1, B, F]`` array ~10x slower than over ``[B, F]``
+    (measured: LayerNorm's parameter gradients; a massive-preset update of one seed took 2x
+    as long under ``vmap``), and an unbatched predicate keeps every ``lax.cond`` a real branch."""
+    if seeds > 1 or not squeeze:
         return jax.vmap(fn, in_axes=(0,) * seeded + (None,) * shared, axis_name=SEEDS)
 
-    def squeezed(*args):
-        args = [jax.tree.map(lambda x: x[0], a) for a in args[:seeded]] + list(args[seeded:])
-        return jax.tree.map(lambda x: jnp.asarray(x)[None], fn(*args))
+    def squeezed(*args):  # reshapes (bitcasts to XLA), so donated buffers stay in place
+        args = [jax.tree.map(lambda x: jax.lax.squeeze(x, (0,)), a) for a in args[:seeded]] + list(args[seeded:])
+        return jax.tree.map(lambda x: jax.lax.expand_dims(x, (0,)), fn(*args))
 
     return squeezed
 
@@ -129,8 +129,8 @@ class Spread:
         # The name a program's env steps reduce their reset predicate over (None: one seed).
         self.seeds_axis = SEEDS if self.local_seeds > 1 else None
 
-    def per_seed(self, fn: Callable, seeded: int = 1, shared: int = 0) -> Callable:
-        mapped = map_seeds(fn, self.local_seeds, seeded, shared)
+    def per_seed(self, fn: Callable, seeded: int = 1, shared: int = 0, squeeze: bool = True) -> Callable:
+        mapped = map_seeds(fn, self.local_seeds, seeded, shared, squeeze)
         if self.mesh is None:
             return mapped
         body = mapped

@@ -128,7 +128,7 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
     """Ours, faithful mode: the host path's per-env-step jitted call (store, U updates, next
     action), ``steps`` calls per timed chunk; ``overrides`` are extra ``key=value`` settings."""
     from dea_mjx.config import load_config
-    from dea_mjx.drivers import seed_keys
+    from dea_mjx.drivers import host_step, seed_keys
     from dea_mjx.parallel import Spread
     from dea_mjx.train import make_host_train
     from envs.types import EnvStep
@@ -138,7 +138,7 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
     trainer = make_host_train(cfg, obs_size, action_size, 1)
     spread = Spread(cfg, 1)  # the seeds mapped as training maps them
     state = jax.jit(spread.per_seed(trainer.init))(seed_keys(cfg))
-    step_fn = jax.jit(spread.per_seed(trainer.step, seeded=5, shared=1), donate_argnums=0)
+    step_fn = jax.jit(host_step(spread, trainer), donate_argnums=0)
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(seeds, 1, obs_size)).astype(np.float32)
     action = np.zeros((seeds, 1, action_size), np.float32)
