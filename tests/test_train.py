@@ -1,6 +1,7 @@
 """The trainer: trace-once chunks, determinism, vmapped seeds, CLI runs and bad input."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -173,3 +174,38 @@ def test_help_lists_keys_presets_and_tasks(capsys):
     out = capsys.readouterr().out
     for word in ("ensemble_size", "kappa_bar_init", "sample_efficient", "Hopper-v5", "cheetah-run"):
         assert word in out
+
+
+def replay_copies(compiled_text: str, rows: int) -> list[str]:
+    return [line for line in compiled_text.splitlines()
+            if re.search(rf"= f32\[(1,)?{rows}[,\]].* copy\(", line)]
+
+
+def test_no_program_copies_the_replay():
+    # A replay copied on every call makes a 1M-row buffer ~10x slower (seen: one seed without
+    # vmap, the host step's learning cond). The compiled programs must update it in place.
+    from dea_mjx.drivers import host_step
+    from dea_mjx.parallel import Spread
+    from dea_mjx.train import make_host_train
+    from envs.types import EnvStep
+
+    rows = 4096
+    for seeds in (1, 2):
+        cfg = load_config(merged(TINY, [f"buffer_size={rows}", f"seeds={seeds}"]))
+        spread = Spread(cfg, 1)
+        env = MjxVecEnv(get_task(cfg.env), 2, episode_length=40, seeds_axis=spread.seeds_axis)
+        trainer = make_mjx_train(cfg, env, env)
+        state = jax.eval_shape(spread.per_seed(trainer.init), seed_keys(cfg))
+        chunk = jax.jit(spread.per_seed(trainer.chunk, shared=2), donate_argnums=0)
+        text = chunk.lower(state, jnp.int32(3), jnp.bool_(True)).compile().as_text()
+        assert replay_copies(text, rows) == [], ("chunk", seeds)
+
+        host = make_host_train(cfg, 5, 1, 1)
+        state = jax.eval_shape(spread.per_seed(host.init), seed_keys(cfg))
+        obs = np.zeros((seeds, 1, 5), np.float32)
+        step = EnvStep(obs, obs, np.zeros((seeds, 1), np.float32), np.zeros((seeds, 1), bool),
+                       np.zeros((seeds, 1), bool))
+        program = jax.jit(host_step(spread, host), donate_argnums=0)
+        text = program.lower(state, obs, np.zeros((seeds, 1, 1), np.float32), step, obs,
+                             jnp.bool_(True)).compile().as_text()
+        assert replay_copies(text, rows) == [], ("host step", seeds)
