@@ -276,6 +276,8 @@ def main(argv=None) -> int:
                              "N = 10, UTD 20, batch 256, 1M-row replay, Hopper-v5 sizes; needs sbx-rl), "
                              "replay (the host update at N = 2, UTD 1 with a 1k- and a 1M-row replay)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a config setting for our preset rows, after the preset's (repeatable)")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
@@ -326,7 +328,7 @@ def main(argv=None) -> int:
         for n in parallel:
             for seeds in [int(x) for x in args.seeds.split(",")]:
                 results.append(bench_massive(name, n, max(iters // 4, 2), repeats,
-                                             ("regime=massive", f"seeds={seeds}")))
+                                             ("regime=massive", f"seeds={seeds}", *args.set)))
                 print(json.dumps(results[-1]), flush=True)
     if "replay" in modes:  # the host path's update at N = 2, UTD 1, one seed: 1k vs 1M rows
         runs = {}
