@@ -261,8 +261,8 @@ def make_host_train(cfg: Config, obs_size: int, action_size: int, num_envs: int)
         return jax.random.uniform(key, (num_envs, action_size), minval=-1.0, maxval=1.0)
 
     # Both branches return the learner alone, as in the mjx chunk: a replay that goes through
-    # the cond comes out as a new buffer that XLA may have to copy (on this CPU build it did not:
-    # 1M rows cost 0.95x of 1k before this change and 1.02x after, tools/benchmark.py --modes replay).
+    # the cond comes out as a new buffer that XLA may have to copy. (Under vmap it does not; run
+    # without vmap it copied the replay in and around the cond: see drivers.host_step.)
     def learn_and_act(state, next_obs, k_learn, k_act):
         state, metrics = core.learn(state, k_learn)
         return state.learner, core.policy(state, next_obs, k_act), metrics

@@ -328,8 +328,8 @@ class QuadrupedPort(_Port):
         (horizontal) floor and leaves the others alone (no pair touches at qpos0, or the
         search would never end), so one collision pass at z = 0 gives the answer: the
         smallest k with every floor distance at height 0.01·k at least its contact margin.
-        A loop of collision passes would cost ~90 here, and under a vmap over seeds every
-        env step pays for a reset's branch."""
+        A loop of collision passes would cost ~90 here, paid by every step on which some
+        env of the batch resets."""
         from mujoco import mjx
 
         qpos = self.init_qpos.at[self.root_qpos + 2].set(0.0).at[self.root_qpos + 3:self.root_qpos + 7].set(orientation)

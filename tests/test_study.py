@@ -1,9 +1,10 @@
-import pytest
 """tools/study.py: cells run in order under one budget; a finished cell is kept with its record,
 a cell cut short is kept apart as partial (never read as a result) and redone next time."""
 
 import json
 import tarfile
+
+import pytest
 
 from conftest import load_tool
 
