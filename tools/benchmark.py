@@ -244,6 +244,43 @@ def bench_sbx(ensemble: int, updates: int, batch: int, warmup_steps: int, timed_
             "updates_per_s_total": updates * timed_steps / elapsed}
 
 
+def bench_compile(env_name: str, envs: int, seeds: int, sets: tuple[str, ...], quick: bool) -> list[dict]:
+    """A short real run (``python -m dea_mjx.run``, ``regime=massive``) twice on one empty
+    compilation cache: cold, then warm (the same command). Each row: start to the first
+    learning log point, the run's wall time and, per compiled program, lowering and compile (or
+    cache load) seconds and whether it came from the cache; the warm row adds warm / cold."""
+    import subprocess
+    import tempfile
+
+    warmup = 256 if quick else 8192
+    total = max(4 * warmup, 64 * envs) // envs * envs  # warm-up, then a few learning log points
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for run in ("cold", "warm"):
+            out = Path(tmp) / run
+            keys = ["regime=massive", f"env={env_name}", f"parallel_envs={envs}", f"seeds={seeds}",
+                    f"warmup_steps={warmup}", f"total_steps={total}", f"log_every={total // 2}",
+                    f"eval_every={total}", "eval_episodes=2", "progress=false",
+                    *(["buffer_size=100000"] if quick else []), *sets,
+                    f"compile_cache={Path(tmp) / 'cache'}", f"out_dir={out}"]
+            start = time.perf_counter()
+            done = subprocess.run([sys.executable, "-m", "dea_mjx.run", *keys], capture_output=True, text=True)
+            if done.returncode != 0:
+                raise SystemExit(f"error: the {run} run failed:\n{done.stderr[-2000:]}")
+            summary = json.loads((out / "summary.json").read_text())
+            rows.append({"kind": "compile", "mode": run, "env": env_name, "parallel_envs": envs,
+                         "seeds": seeds, "total_steps": total, "sets": list(sets),
+                         "process_s": time.perf_counter() - start, "wall_s": summary["wall_s"],
+                         "start_to_first_learning_log_s": summary["start_to_first_learning_log_s"],
+                         "programs": summary["compile"]["programs"],
+                         "compile_s": summary["compile"]["seconds"],
+                         "cache_hits": summary["compile"]["cache_hits"]})
+    cold, warm = rows
+    warm["warm_over_cold"] = {key: warm[key] / cold[key] for key in
+                              ("start_to_first_learning_log_s", "wall_s", "process_s")}
+    return rows
+
+
 def markdown(results: list[dict]) -> str:
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
              "| updates/s total | compile s | peak MiB |",
@@ -274,7 +311,9 @@ def main(argv=None) -> int:
                              "seeds), pair (Brax SAC and ours, both with our massive preset's "
                              "learner settings, U = 8, batch 512), sbx (sbx's SAC beside ours at "
                              "N = 10, UTD 20, batch 256, 1M-row replay, Hopper-v5 sizes; needs sbx-rl), "
-                             "replay (the host update at N = 2, UTD 1 with a 1k- and a 1M-row replay)")
+                             "replay (the host update at N = 2, UTD 1 with a 1k- and a 1M-row replay), "
+                             "compile (a short regime=massive run, cold then warm cache: start to "
+                             "first learning log, per-program compile; --seeds' first count)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a config setting for our preset rows, after the preset's (repeatable)")
@@ -330,6 +369,11 @@ def main(argv=None) -> int:
                 results.append(bench_massive(name, n, max(iters // 4, 2), repeats,
                                              ("regime=massive", f"seeds={seeds}", *args.set)))
                 print(json.dumps(results[-1]), flush=True)
+    for name in envs if "compile" in modes else []:  # cold vs warm compilation cache, real runs
+        for n in parallel:
+            for row in bench_compile(name, n, int(args.seeds.split(",")[0]), tuple(args.set), args.quick):
+                results.append(row)
+                print(json.dumps(row), flush=True)
     if "replay" in modes:  # the host path's update at N = 2, UTD 1, one seed: 1k vs 1M rows
         runs = {}
         for _ in range(2):  # interleaved, so a noisy neighbour hits both sizes alike
