@@ -59,3 +59,29 @@ def test_markdown_rounds_returns_and_shows_no_interval_for_one_seed(report, tmp_
     text = report.markdown(table, report.average_ranks(table))
     assert "| cheetah-run | dea | 1 | 123 | 123 — |" in text and "nan" not in text
     assert "avg rank" not in text  # dea and sac ran on different tasks: no ranks between them
+
+
+def test_kappa_signals_restores_the_run_and_splits_the_sign_by_terminal_rows(tmp_path):
+    """tools/kappa_signals.py on a tiny Hopper-v5 DEA run (random hoppers fall, so the replay
+    holds terminal rows): κ̄ and κ as the run ended, and the split adding up."""
+    from dea_mjx.logger import read_metrics
+    from dea_mjx.run import main as run
+
+    out = tmp_path / "run"
+    assert run(["env=Hopper-v5", "algo=dea", "seeds=2", "total_steps=300", "warmup_steps=100",
+                "batch_size=16", "hidden_sizes=[16]", "log_every=100", "eval_every=0",
+                "eval_episodes=1", "episode_length=200", "progress=false", f"out_dir={out}"]) == 0
+    signals = load_tool("kappa_signals")
+    assert signals.main([str(out), "--every-checkpoint", "--samples", "256",
+                         "--json", str(tmp_path / "s.json")]) == 0
+    rows = json.loads((tmp_path / "s.json").read_text())["rows"]
+    last = read_metrics(out / "metrics.jsonl")[-1]
+    assert [r["seed"] for r in rows] == [0, 1] and {r["env_steps"] for r in rows} == {300}
+    for r in rows:
+        assert r["kappa_bar"] == pytest.approx(last["kappa/bar"][r["seed"]], abs=1e-6)
+        assert r["kappa"] == pytest.approx(last["kappa/actor"][r["seed"]], abs=1e-6)
+        assert r["atanh_sum"] == pytest.approx(np.arctanh(r["kappa_bar"]) + np.arctanh(r["kappa"]), abs=1e-5)
+        share = r["terminal_share"]
+        assert 0 < share < 1  # falling hoppers: both kinds of rows are there
+        assert r["kappa_signal"] == pytest.approx(share * r["sign_terminal"] + (1 - share) * r["sign_other"], abs=1e-6)
+        assert r["kappa_bar_signal"] == pytest.approx(-0.99 * (1 - share) * r["sign_other"], abs=1e-6)

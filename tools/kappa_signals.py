@@ -1,0 +1,117 @@
+"""The signals that move κ̄ and κ in a finished DEA run, split by terminal and other transitions.
+
+    python tools/kappa_signals.py RUN_DIR [--every-checkpoint] [--samples 16384] [--json FILE]
+
+Restores the run's newest checkpoint (``--every-checkpoint``: each kept one in turn; its
+config from ``RUN_DIR/config.yaml``), draws
+transitions uniformly from each seed's replay, and computes on them, with the run's own
+critics, targets, actor and κ̄, κ, the residual r = Q̃_κ(s, a) − y_κ̄ of Eqs. 6 and 7. Per
+sample, κ̄'s gradient (before the tanh factor) is −γ(1 − d)·sign(r) and κ's is sign(r)
+(``dea_mjx/learner.py``): the two agree but for the factor γ(1 − d), which is 0 on a
+terminal transition. Adam removes constant factors, so where terminal transitions are rare
+ρ̄ = atanh κ̄ and ρ = atanh κ move by equal and opposite steps; this prints, per seed, the
+share of terminal transitions and the mean sign(r) on terminal and on other transitions, so
+one can see whether the terminal ones push κ where κ̄ gets no push.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def open_run(run_dir: Path):
+    """(cfg, driver, checkpointer, kept steps) of a finished run; ``driver.restore(ckpt, step)``
+    loads one."""
+    from dea_mjx import parallel
+    from dea_mjx.checkpoint import Checkpointer
+    from dea_mjx.config import load_config, saved_config
+    from dea_mjx.drivers import DRIVERS
+    from dea_mjx.programs import Programs
+    from envs import get_task, resolve_backend
+
+    saved = saved_config(str(run_dir))
+    cfg = load_config(base={**saved, "resume": False, "out_dir": "", "compile_cache": "off"})
+    if cfg.algo != "dea":
+        raise SystemExit(f"error: {run_dir} is a {cfg.algo} run; κ̄ and κ exist only in dea runs")
+    backend = resolve_backend(get_task(cfg.env), cfg.backend)
+    ckpt = Checkpointer(run_dir / "checkpoints", cfg.keep)
+    steps = sorted(ckpt.manager.all_steps())
+    if not steps:
+        raise SystemExit(f"error: {run_dir} has no checkpoint (runs save one at the end)")
+    return cfg, DRIVERS[backend](cfg, parallel.Spread(cfg, 1), Programs()), ckpt, steps
+
+
+def signals(cfg, core_parts, state, key, samples: int) -> dict:
+    """The residual's signs on ``samples`` replay rows of one seed's state."""
+    from dea_mjx import aggregation as agg
+    from dea_mjx import buffer
+    from dea_mjx.learner import bootstrap_target
+    from brax.training.acme import running_statistics
+
+    actor, critic = core_parts
+    k_rows, k_next, k_subset = jax.random.split(key, 3)
+    rows = buffer.sample(state.replay, k_rows, samples)
+    if cfg.normalize_obs:
+        rows = rows._replace(obs=running_statistics.normalize(rows.obs, state.obs_stats),
+                             next_obs=running_statistics.normalize(rows.next_obs, state.obs_stats))
+    learner = state.learner
+    target = bootstrap_target(actor, critic, cfg, learner, rows, k_next, k_subset)
+    q_sa = critic.apply(learner.critic_params, rows.obs, rows.action)
+    q_tilde = jnp.mean(q_sa, axis=0) + agg.kappa_from_rho(learner.rho) * agg.disagreement(q_sa)
+    sign = np.asarray(jnp.sign(q_tilde - target.y))
+    terminal = np.asarray(rows.terminated) > 0.5
+    mean = lambda x: float(np.mean(x)) if x.size else float("nan")  # noqa: E731
+    return {"terminal_share": float(np.mean(terminal)),
+            "sign_terminal": mean(sign[terminal]), "sign_other": mean(sign[~terminal]),
+            "kappa_bar_signal": -cfg.gamma * mean(sign * (1.0 - terminal)),  # mean of −γ(1−d) sign
+            "kappa_signal": mean(sign),
+            "kappa_bar": float(agg.kappa_from_rho(learner.rho_bar)),
+            "kappa": float(agg.kappa_from_rho(learner.rho)),
+            "atanh_sum": float(learner.rho_bar + learner.rho)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--every-checkpoint", action="store_true", help="each kept checkpoint, oldest first")
+    parser.add_argument("--samples", type=int, default=16384)
+    parser.add_argument("--json", type=Path, help="also write the rows here")
+    args = parser.parse_args(argv)
+
+    from dea_mjx.learner import make_learner
+    from envs import get_task
+
+    cfg, driver, ckpt, steps = open_run(args.run_dir)
+    task = get_task(cfg.env)
+    learner = make_learner(cfg, task.obs_size, task.action_size)
+    rows = []
+    print(f"{args.run_dir} ({cfg.env}, {args.samples:,} replay rows per seed and checkpoint)")
+    print("| env steps | seed | terminal share | mean sign(r), terminal | mean sign(r), other "
+          "| κ̄'s signal −γ(1−d)sign | κ's signal sign | κ̄ | κ | atanh κ̄ + atanh κ |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for step in steps if args.every_checkpoint else steps[-1:]:
+        driver.restore(ckpt, step)
+        for seed in range(cfg.seeds):
+            state = jax.tree.map(lambda x: x[seed], driver.state)  # one seed too has the seeds axis
+            rows.append({"env_steps": step, "seed": seed, **signals(
+                cfg, (learner.actor, learner.critic), state, jax.random.PRNGKey(seed), args.samples)})
+            print("| {env_steps:,} | {seed} | {terminal_share:.3f} | {sign_terminal:+.3f} | {sign_other:+.3f} "
+                  "| {kappa_bar_signal:+.3f} | {kappa_signal:+.3f} | {kappa_bar:.3f} | {kappa:.3f} "
+                  "| {atanh_sum:.3f} |".format(**rows[-1]), flush=True)
+    ckpt.close()
+    if args.json:
+        args.json.write_text(json.dumps({"run_dir": str(args.run_dir), "rows": rows}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
