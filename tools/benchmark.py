@@ -316,7 +316,7 @@ def main(argv=None) -> int:
                              "first learning log, per-program compile; --seeds' first count)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a config setting for our preset rows, after the preset's (repeatable)")
+                        help="a config setting for our preset and compile rows, after the preset's (repeatable)")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)

@@ -28,6 +28,14 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def yaml_devices(run_dir: Path) -> int:
+    """The device count the run recorded (``derived.devices`` in its config.yaml)."""
+    import yaml
+
+    derived = (yaml.safe_load((run_dir / "config.yaml").read_text()) or {}).get("derived") or {}
+    return int(derived.get("devices", 1) or 1)
+
+
 def open_run(run_dir: Path):
     """(cfg, driver, checkpointer, kept steps) of a finished run; ``driver.restore(ckpt, step)``
     loads one."""
@@ -38,7 +46,12 @@ def open_run(run_dir: Path):
     from dea_mjx.programs import Programs
     from envs import get_task, resolve_backend
 
+    if not (run_dir / "config.yaml").is_file():
+        raise SystemExit(f"error: {run_dir} is not a run folder (it has no config.yaml)")
     saved = saved_config(str(run_dir))
+    used = yaml_devices(run_dir)
+    if used > 1:
+        raise SystemExit(f"error: {run_dir} ran on {used} devices; this tool reads one-device runs")
     cfg = load_config(base={**saved, "resume": False, "out_dir": "", "compile_cache": "off"})
     if cfg.algo != "dea":
         raise SystemExit(f"error: {run_dir} is a {cfg.algo} run; κ̄ and κ exist only in dea runs")
