@@ -88,14 +88,22 @@ def log_points(cfg: Config, start: int) -> list[int]:
     return sorted(p for p in points if start < p <= end)
 
 
-def check_devices(out: Path, spread: parallel.Spread) -> None:
-    """A resume keeps the device layout (data parallel changes the state's shapes)."""
+def device_change(out: Path, spread: parallel.Spread) -> str | None:
+    """How ``spread``'s device layout differs from the run's in ``out`` ("devices: 2 -> 1"),
+    or None: a checkpoint's shapes follow the layout (data parallel changes them)."""
     saved = (OmegaConf.to_container(OmegaConf.load(out / "config.yaml")) or {}).get("derived", {})
     now = spread.describe()
     for name in ("devices", "device_strategy"):
         if name in saved and saved[name] != now[name]:
-            raise ConfigError(f"resume=true cannot change {name}: {saved[name]} -> {now[name]}; "
-                              f"start a new out_dir instead")
+            return f"{name}: {saved[name]} -> {now[name]}"
+    return None
+
+
+def check_devices(out: Path, spread: parallel.Spread) -> None:
+    """A resume keeps the device layout."""
+    change = device_change(out, spread)
+    if change:
+        raise ConfigError(f"resume=true cannot change {change}; start a new out_dir instead")
 
 
 def header(cfg: Config, backend: str, spread: parallel.Spread) -> list[str]:

@@ -106,3 +106,21 @@ def test_map_seeds_binds_the_seeds_axis_and_runs_one_seed_without_a_batch_axis()
     assert seen == [(3,)]
     np.testing.assert_array_equal(one["total"], [4.0])
     assert one["one"].shape == (1,)  # python scalars come back with the seed axis too
+
+
+def test_a_checkpoint_of_another_device_layout_is_refused_naming_the_change(tmp_path):
+    """The checkpoint's shapes follow the run's device layout: a resume (and tools/kappa_signals.py) names the change."""
+    from dea_mjx import parallel
+    from dea_mjx.config import ConfigError, load_config
+    from dea_mjx.runner import check_devices, device_change
+
+    cfg = load_config(["env=cartpole-balance", "parallel_envs=2"])
+    spread = parallel.Spread(cfg, 1)
+    (tmp_path / "config.yaml").write_text(
+        "derived:\n  devices: 2\n  device_strategy: data\n")
+    assert device_change(tmp_path, spread) == "devices: 2 -> 1"
+    with pytest.raises(ConfigError, match=r"^resume=true cannot change devices: 2 -> 1; start a new out_dir"):
+        check_devices(tmp_path, spread)
+    (tmp_path / "config.yaml").write_text(
+        f"derived:\n  devices: 1\n  device_strategy: {spread.describe()['device_strategy']}\n")
+    assert device_change(tmp_path, spread) is None

@@ -28,14 +28,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def yaml_devices(run_dir: Path) -> int:
-    """The device count the run recorded (``derived.devices`` in its config.yaml)."""
-    import yaml
-
-    derived = (yaml.safe_load((run_dir / "config.yaml").read_text()) or {}).get("derived") or {}
-    return int(derived.get("devices", 1) or 1)
-
-
 def open_run(run_dir: Path):
     """(cfg, driver, checkpointer, kept steps) of a finished run; ``driver.restore(ckpt, step)``
     loads one."""
@@ -44,15 +36,18 @@ def open_run(run_dir: Path):
     from dea_mjx.config import load_config, saved_config
     from dea_mjx.drivers import DRIVERS
     from dea_mjx.programs import Programs
+    from dea_mjx.runner import device_change
     from envs import get_task, resolve_backend
 
     if not (run_dir / "config.yaml").is_file():
         raise SystemExit(f"error: {run_dir} is not a run folder (it has no config.yaml)")
-    saved = saved_config(str(run_dir))
-    used = yaml_devices(run_dir)
-    if used > 1:
-        raise SystemExit(f"error: {run_dir} ran on {used} devices; this tool reads one-device runs")
-    cfg = load_config(base={**saved, "resume": False, "out_dir": "", "compile_cache": "off"})
+    cfg = load_config(base={**saved_config(str(run_dir)), "resume": False, "out_dir": "",
+                            "compile_cache": "off"})
+    spread = parallel.Spread(cfg, 1)
+    change = device_change(run_dir, spread)
+    if change:
+        raise SystemExit(f"error: {run_dir} ran on another device layout ({change}); this tool "
+                         f"reads runs of one device")
     if cfg.algo != "dea":
         raise SystemExit(f"error: {run_dir} is a {cfg.algo} run; κ̄ and κ exist only in dea runs")
     backend = resolve_backend(get_task(cfg.env), cfg.backend)
@@ -60,7 +55,7 @@ def open_run(run_dir: Path):
     steps = sorted(ckpt.manager.all_steps())
     if not steps:
         raise SystemExit(f"error: {run_dir} has no checkpoint (runs save one at the end)")
-    return cfg, DRIVERS[backend](cfg, parallel.Spread(cfg, 1), Programs()), ckpt, steps
+    return cfg, DRIVERS[backend](cfg, spread, Programs()), ckpt, steps
 
 
 def signals(cfg, core_parts, state, key, samples: int) -> dict:
@@ -79,7 +74,7 @@ def signals(cfg, core_parts, state, key, samples: int) -> dict:
     learner = state.learner
     target = bootstrap_target(actor, critic, cfg, learner, rows, k_next, k_subset)
     q_sa = critic.apply(learner.critic_params, rows.obs, rows.action)
-    q_tilde = jnp.mean(q_sa, axis=0) + agg.kappa_from_rho(learner.rho) * agg.disagreement(q_sa)
+    q_tilde = agg.dea(q_sa, agg.kappa_from_rho(learner.rho))  # Q̃_κ, as the κ̄ and κ steps see it
     sign = np.asarray(jnp.sign(q_tilde - target.y))
     terminal = np.asarray(rows.terminated) > 0.5
     mean = lambda x: float(np.mean(x)) if x.size else float("nan")  # noqa: E731
