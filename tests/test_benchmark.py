@@ -26,3 +26,17 @@ def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
     assert brax["ours_n2_over_brax"] == sac["env_steps_per_s"] / brax["env_steps_per_s"]  # like for like
     assert dea["updates_per_s_total"] == dea["updates_per_s"]  # one seed
     assert report["total_s"] > 0
+
+
+def test_interleaved_rows_take_their_repeats_in_turn():
+    """Side-by-side rows share the machine's noise: each call warms once, then the repeats go
+    A, B, A, B, ... and each row's median comes from its own timings."""
+    benchmark = load_tool("benchmark")
+    order = []
+    calls = [lambda name=name: order.append(name) for name in "ab"]
+    timings = benchmark.interleaved(calls, 3)
+    assert order == ["a", "b"] + ["a", "b"] * 3
+    assert [len(times) for _, times in timings] == [3, 3]
+    row = benchmark.with_rates({"seeds": 2}, 1.5, [0.5, 0.25, 1.0], 100)
+    assert row["chunk_s"] == 0.5 and row["compile_s"] == 1.0
+    assert row["updates_per_s_per_seed"] == 200 and row["updates_per_s_total"] == 400

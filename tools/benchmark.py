@@ -122,11 +122,11 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
             "peak_device_bytes": peak_bytes()}
 
 
-def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int, seeds: int,
-                   steps: int, repeats: int, batch: int = 256, buffer: int = 100_000,
-                   overrides: tuple[str, ...] = ()) -> dict:
-    """Ours, faithful mode: the host path's per-env-step jitted call (store, U updates, next
-    action), ``steps`` calls per timed chunk; ``overrides`` are extra ``key=value`` settings."""
+def faithful_call(obs_size: int, action_size: int, ensemble: int, updates: int, seeds: int,
+                  steps: int, batch: int = 256, buffer: int = 100_000, overrides: tuple[str, ...] = ()):
+    """Ours, faithful mode: (call, row). ``call`` runs the host path's per-env-step jitted call
+    (store, U updates, next action) ``steps`` times; ``overrides`` are extra ``key=value``
+    settings; ``row`` describes it, for ``updates * steps`` updates per call and seed."""
     from dea_mjx.config import load_config
     from dea_mjx.drivers import host_step, seed_keys
     from dea_mjx.parallel import Spread
@@ -152,12 +152,43 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
             np.asarray(act)  # the host needs the action every step, as in training
         return act
 
-    first, times = timed(call, repeats)
+    row = {"kind": cfg.algo, "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
+           "seeds": seeds, "batch_size": batch}
+    return call, row
+
+
+def with_rates(row: dict, first: float, times: list[float], updates_per_call: int) -> dict:
+    """The row with compile seconds and median updates/s from a caller's timings."""
     med = statistics.median(times)
-    return {"kind": cfg.algo, "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
-            "seeds": seeds, "batch_size": batch, "compile_s": first - med, "chunk_s": med,
-            "updates_per_s_per_seed": updates * steps / med,
-            "updates_per_s_total": seeds * updates * steps / med}
+    return {**row, "compile_s": first - med, "chunk_s": med,
+            "updates_per_s_per_seed": updates_per_call / med,
+            "updates_per_s_total": row["seeds"] * updates_per_call / med}
+
+
+def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int, seeds: int,
+                   steps: int, repeats: int, batch: int = 256, buffer: int = 100_000,
+                   overrides: tuple[str, ...] = ()) -> dict:
+    """Ours, faithful mode, timed alone (see ``faithful_call``)."""
+    call, row = faithful_call(obs_size, action_size, ensemble, updates, seeds, steps, batch, buffer, overrides)
+    first, times = timed(call, repeats)
+    return with_rates(row, first, times, updates * steps)
+
+
+def interleaved(calls: list, repeats: int) -> list[tuple[float, list[float]]]:
+    """(first call seconds, [steady-state seconds]) per call, the repeats taken in turn
+    (A, B, C, A, B, C, ...) so that a noisy neighbour slows every row alike."""
+    firsts = []
+    for fn in calls:
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        firsts.append(time.perf_counter() - start)
+    times = [[] for _ in calls]
+    for _ in range(repeats):
+        for fn, out in zip(calls, times):
+            start = time.perf_counter()
+            jax.block_until_ready(fn())
+            out.append(time.perf_counter() - start)
+    return list(zip(firsts, times))
 
 
 def shim_brax_replication() -> None:
@@ -217,12 +248,13 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
             "total_s": time.perf_counter() - start, "reports": len(reports)}
 
 
-def bench_sbx(ensemble: int, updates: int, batch: int, warmup_steps: int, timed_steps: int) -> dict:
-    """The CPU peer: sbx's SAC (JAX Stable Baselines) on Hopper-v5 with ``ensemble`` critics,
-    ``updates`` gradient steps per env step, batch ``batch``, its 1M-row replay. sbx is not a
-    dependency: install it in a separate virtualenv (docs/benchmarks.md says how). Steady state
-    is the second ``learn`` call (the first one compiles); its time includes sbx's own
-    Gymnasium env step, a few per cent of an env step of 20 updates."""
+def sbx_call(ensemble: int, updates: int, batch: int, warmup_steps: int, steps: int):
+    """The CPU peer: (call, row) for sbx's SAC (JAX Stable Baselines) on Hopper-v5 with
+    ``ensemble`` critics, ``updates`` gradient steps per env step, batch ``batch``, its 1M-row
+    replay. ``call`` is one ``learn`` of ``steps`` env steps (the first also takes the warm-up
+    steps and compiles the update); its time includes sbx's own Gymnasium env step and replay
+    sampling, a few per cent of an env step of 20 updates. sbx is not a dependency: install
+    it in a separate virtualenv (docs/benchmarks.md says how)."""
     try:
         from sbx import SAC
     except ImportError as err:
@@ -232,16 +264,15 @@ def bench_sbx(ensemble: int, updates: int, batch: int, warmup_steps: int, timed_
     model = SAC("MlpPolicy", gym.make("Hopper-v5"), batch_size=batch, gradient_steps=updates,
                 train_freq=1, learning_starts=warmup_steps, buffer_size=1_000_000, seed=0,
                 policy_kwargs={"n_critics": ensemble, "net_arch": [256, 256]}, verbose=0)
-    start = time.perf_counter()
-    model.learn(total_timesteps=warmup_steps + 20)  # compiles the update
-    first = time.perf_counter() - start
-    start = time.perf_counter()
-    model.learn(total_timesteps=timed_steps, reset_num_timesteps=False)
-    elapsed = time.perf_counter() - start
-    return {"kind": "sbx-sac", "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
-            "seeds": 1, "batch_size": batch, "compile_s": first, "chunk_s": elapsed,
-            "updates_per_s_per_seed": updates * timed_steps / elapsed,
-            "updates_per_s_total": updates * timed_steps / elapsed}
+    calls = []
+
+    def call():
+        model.learn(total_timesteps=steps if calls else warmup_steps + steps, reset_num_timesteps=not calls)
+        calls.append(steps)
+
+    row = {"kind": "sbx-sac", "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
+           "seeds": 1, "batch_size": batch}
+    return call, row
 
 
 def bench_compile(env_name: str, envs: int, seeds: int, sets: tuple[str, ...], quick: bool) -> list[dict]:
@@ -387,16 +418,18 @@ def main(argv=None) -> int:
                             "updates_per_s_total": statistics.median(rates)})
         results[-1]["cost_over_1k_rows"] = results[-2]["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
         print(json.dumps(results[-2:]), flush=True)
-    if "sbx" in modes:  # ours (SAC rule and DEA) and sbx's SAC, same settings, one process
+    if "sbx" in modes:  # ours (SAC rule and DEA) and sbx's SAC, same settings, one process, interleaved
         sbx_steps = 20 if args.quick else 100
-        for algo in ("sac", "dea"):
-            results.append(bench_faithful(11, 3, 10, 20, 1, sbx_steps, repeats, buffer=1_000_000,
-                                          overrides=(f"algo={algo}",)))
-            print(json.dumps(results[-1]), flush=True)
-        results.append(bench_sbx(10, 20, 256, 300, sbx_steps * repeats))
-        for row in results[-3:-1]:
-            row["over_sbx"] = row["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
-        print(json.dumps(results[-1]), flush=True)
+        callers = [faithful_call(11, 3, 10, 20, 1, sbx_steps, buffer=1_000_000, overrides=(f"algo={algo}",))
+                   for algo in ("sac", "dea")]
+        callers.append(sbx_call(10, 20, 256, 300, sbx_steps))
+        timings = interleaved([call for call, _ in callers], max(repeats, 5))
+        rows = [with_rates(row, first, times, 20 * sbx_steps) for (_, row), (first, times) in zip(callers, timings)]
+        for row in rows[:2]:
+            row["over_sbx"] = row["updates_per_s_per_seed"] / rows[2]["updates_per_s_per_seed"]
+        for row in rows:
+            results.append(row)
+            print(json.dumps(row), flush=True)
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)

@@ -1,0 +1,54 @@
+env: Hopper-v5
+backend: mjx
+algo: dea
+regime: massive
+parallel_envs: 16
+seeds: 1
+seed: 1
+total_steps: 300000
+warmup_steps: 8192
+updates_per_step: 1
+batch_size: 256
+buffer_size: 1000000
+ensemble_size: 2
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: true
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: updated
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: true
+reward_scale: 1.0
+episode_length: 0
+action_repeat: 0
+eval_every: 25000
+eval_episodes: 5
+log_every: 12500
+out_dir: docs/results/hopper_mjx_cpu/Hopper-v5/dea_s1
+progress: true
+compile_cache: 'on'
+checkpoint_every: 0
+keep: 2
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 16.0
+  vector_steps: 18750
+  total_updates: 18238
+  platform: cpu
+  devices: 1
+  device_strategy: seeds
+  device_kind: cpu
