@@ -205,9 +205,13 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
                     ylabel="mean |Q_i − Q_j|")
         for ax in axes:
             ax.grid(alpha=0.3)
-        seeds = {r["label"]: r["cfg"]["seeds"] for r in env_runs}
+        seeds, run_count = defaultdict(int), defaultdict(int)  # a label's seeds over all its runs
+        for run in env_runs:
+            seeds[run["label"]] += run["cfg"]["seeds"]
+            run_count[run["label"]] += 1
         handles = [plt.Line2D([], [], color=colors[k], lw=2) for k in labels]
-        names = [f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)})" for k in labels]
+        names = [f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)}"
+                 f"{f' in {run_count[k]} runs' if run_count[k] > 1 else ''})" for k in labels]
         fig.legend(handles, names, loc="outside lower center", ncol=min(len(labels), 3), frameon=False)
         path = out / f"{env}.png"
         fig.savefig(path, dpi=90)
