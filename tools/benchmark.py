@@ -191,6 +191,15 @@ def interleaved(calls: list, repeats: int) -> list[tuple[float, list[float]]]:
     return list(zip(firsts, times))
 
 
+def bracketed(before: dict, after: dict) -> dict:
+    """One peer row from its runs before and after ours: the rates the mean of the two, each
+    run's kept in ``env_steps_per_s_per_run``."""
+    rates = [before["env_steps_per_s"], after["env_steps_per_s"]]
+    return {**before, "env_steps_per_s": statistics.mean(rates),
+            "updates_per_s": statistics.mean([before["updates_per_s"], after["updates_per_s"]]),
+            "env_steps_per_s_per_run": rates, "total_s": before["total_s"] + after["total_s"]}
+
+
 def shim_brax_replication() -> None:
     """brax 0.14.2's SAC calls ``jax.device_put_replicated``, which current jax removed: stand in
     a stack-and-``device_put`` (one copy per device, leading device axis, as before)."""
@@ -385,15 +394,19 @@ def main(argv=None) -> int:
         for n in parallel:
             prefill = 256 if args.quick else 8192
             steps_brax = 8 * n + prefill if args.quick else 1_000_000
-            brax = bench_brax_sac(name, n, 8, 512, steps_brax, prefill, like_ours=True)
-            for algo, ensemble in (("sac", 2), ("dea", 10)):
-                results.append(bench_massive(name, n, max(iters // 4, 2), repeats, (
-                    "regime=massive", f"algo={algo}", f"ensemble_size={ensemble}",
-                    f"buffer_size={100_000 if args.quick else 1_000_000}")))
-                results[-1]["over_brax"] = results[-1]["env_steps_per_s"] / brax["env_steps_per_s"]
-                print(json.dumps(results[-1]), flush=True)
-            results.append(brax)
-            print(json.dumps(brax), flush=True)
+            # Brax SAC before and after ours, its rate the mean of the two: a pair timed one
+            # after the other on a shared machine otherwise measures the neighbours too.
+            before = bench_brax_sac(name, n, 8, 512, steps_brax, prefill, like_ours=True)
+            ours = [bench_massive(name, n, max(iters // 4, 2), repeats, (
+                "regime=massive", f"algo={algo}", f"ensemble_size={ensemble}",
+                f"buffer_size={100_000 if args.quick else 1_000_000}")) for algo, ensemble in (("sac", 2), ("dea", 10))]
+            after = bench_brax_sac(name, n, 8, 512, steps_brax, prefill, like_ours=True)
+            brax = bracketed(before, after)
+            for row in ours:
+                row["over_brax"] = row["env_steps_per_s"] / brax["env_steps_per_s"]
+            for row in (*ours, brax):
+                results.append(row)
+                print(json.dumps(row), flush=True)
     for name in envs if "preset" in modes else []:  # the massive preset as trained, 1..S seeds
         for n in parallel:
             for seeds in [int(x) for x in args.seeds.split(",")]:
