@@ -29,6 +29,9 @@ def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
     assert done["state"] == "done" and done["fraction"] == 1.0 and done["card"] and done["wall_s"] > 0
     assert "<cell>" in done["command"] and (out / "cartpole-balance/dea/summary.json").exists()
     assert not (out / "cartpole-balance/dea/checkpoints").exists()  # heavy outputs dropped
+    for name in ("summary.json", "config.yaml"):  # they name where the run lies now
+        text = (out / "cartpole-balance/dea" / name).read_text()
+        assert ".running" not in text and str(out / "cartpole-balance/dea") in text
     cut = json.loads((out / "cartpole-balance/sac.partial/cell.json").read_text())
     assert cut["state"] == "partial" and cut["fraction"] < 1.0
     assert study.estimate(out, cells[1]) > 150  # the next call knows it does not fit

@@ -1,9 +1,9 @@
 """Tables and plots from run outputs: ``python tools/report.py RUN_DIR... --out DIR``.
 
 For each task × algorithm (grouped from each run's config.yaml): final return, IQM across
-seeds with a percentile-bootstrap 95% interval, AULC (mean eval return over the run, the
-area under the learning curve normalised by its length), and average ranks per metric as in
-the paper's Table 3. Plots: learning curves (mean and min-max band per algorithm), κ̄ and κ
+seeds with a percentile-bootstrap 95% interval, AULC (mean eval return over the run's
+evaluations after step 0, the area under the learning curve normalised by its length), and
+average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max band per algorithm), κ̄ and κ
 trajectories per seed (the paper's Fig. 1), ensemble disagreement over training.
 """
 
@@ -30,11 +30,12 @@ def read_run(run_dir: Path) -> dict:
 # of ``SHORT`` (the paper's symbols where it has one).
 VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
                 "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
-                "kappa_init", "backend")
+                "kappa_init", "target_entropy", "backend")
 PEERS = ("brax-sac",)
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
          "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
-         "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀"}
+         "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀",
+         "target_entropy": "H_target"}
 
 
 def label_variants(runs: list[dict]) -> None:
@@ -116,7 +117,10 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
             if len(steps) == 0:
                 continue
             finals.extend(values[-1])
-            aulcs.extend(np.nanmean(values, axis=0))
+            # Over evaluations after training began: a run that also evaluates its untrained
+            # policy at step 0 (Brax does; ours does not) is averaged over the same points.
+            trained = values[steps > 0] if (steps > 0).any() else values
+            aulcs.extend(np.nanmean(trained, axis=0))
         finals, aulcs = np.asarray(finals), np.asarray(aulcs)
         lo, hi = bootstrap_ci(finals)
         table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),

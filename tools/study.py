@@ -76,7 +76,7 @@ def command(cell: dict, run_dir: Path) -> list[str]:
     steps, seeds = int(cell["steps"]), int(cell["seeds"])
     if cell["algo"] == "brax-sac":
         sets = [f"{k}={json.dumps(v)}" for k, v in (cell.get("extra") or {}).items()]
-        return [sys.executable, str(ROOT / "tools" / "brax_peer.py"), "--env", cell["task"],
+        return [sys.executable, "tools/brax_peer.py", "--env", cell["task"],  # run from ROOT
                 "--seeds", str(seeds), "--steps", str(steps), "--num-evals", str(EVALS + 1),
                 "--out", str(run_dir), *(["--set", *sets] if sets else [])]
     keys = {"env": cell["task"], "algo": cell["algo"], "regime": cell.get("regime", ""),
@@ -141,11 +141,25 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     target = cell_dir(out, cell, "" if finished else ".partial")
     shutil.rmtree(target, ignore_errors=True)
     running.rename(target)
+    repoint(target, running)
     if finished:
         shutil.rmtree(cell_dir(out, cell, ".partial"), ignore_errors=True)
     print(f"study: {cell['task']}/{cell['name']} {record['state']} in {wall:.0f} s "
           f"({record['fraction']:.0%} of its steps)", flush=True)
     return record["state"]
+
+
+def repoint(run_dir: Path, ran_in: Path) -> None:
+    """A run's own config and summary name the folder it ran in (``<cell>.running``): point
+    them at the folder it now lies in, relative to the repository when inside it (as the
+    committed results are read)."""
+    here = run_dir.resolve()
+    new = str(here.relative_to(ROOT)) if here.is_relative_to(ROOT) else str(run_dir)
+    for path in [*run_dir.glob("*.json"), *run_dir.glob("*.yaml"),
+                 *run_dir.glob("seed_*/*.json"), *run_dir.glob("seed_*/*.yaml")]:
+        text = path.read_text()
+        if str(ran_in) in text:
+            path.write_text(text.replace(str(ran_in), new))
 
 
 def pack(out: Path, tar_path: Path) -> None:

@@ -9,6 +9,12 @@ cells:
   - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200}
   # Brax SAC set like our massive preset (tools/brax_peer.py: like_ours), 3M steps per seed.
   - {task: ant, algo: brax-sac, seeds: 5, steps: 3000000, cost_s: 450}
+  # Brax SAC's target entropy, -|A|/2 (-4 on ant), in ours (SAC's and the paper's is -|A|):
+  # the one learner setting of the pair above that is known to differ.
+  - {task: ant, algo: sac, name: sac-entropy-half, regime: massive, seeds: 5, steps: 3000000,
+     cost_s: 100, extra: [ensemble_size=2, target_entropy=-4]}
+  - {task: ant, algo: dea, name: dea-entropy-half, regime: massive, seeds: 5, steps: 3000000,
+     cost_s: 130, extra: [target_entropy=-4]}
   # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8.
   - {task: cheetah-run, algo: dea, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
      extra: [parallel_envs=128]}
