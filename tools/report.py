@@ -3,8 +3,9 @@
 For each task × algorithm (grouped from each run's config.yaml): final return, IQM across
 seeds with a percentile-bootstrap 95% interval, AULC (mean eval return over the run's
 evaluations after step 0, the area under the learning curve normalised by its length), and
-average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max band per algorithm), κ̄ and κ
-trajectories per seed (the paper's Fig. 1), ensemble disagreement over training.
+average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max
+band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
+disagreement over training.
 """
 
 from __future__ import annotations
