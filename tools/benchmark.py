@@ -37,17 +37,17 @@ def peak_bytes() -> int | None:
     return stats.get("peak_bytes_in_use")
 
 
-def timed(fn, repeats: int):
-    """(first call seconds incl. compile, [steady-state seconds per call])."""
+def seconds(fn) -> float:
+    """Wall seconds of one call, until its outputs are ready."""
     start = time.perf_counter()
     jax.block_until_ready(fn())
-    first = time.perf_counter() - start
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - start)
-    return first, times
+    return time.perf_counter() - start
+
+
+def timed(fn, repeats: int):
+    """(first call seconds incl. compile, [steady-state seconds per call])."""
+    first = seconds(fn)
+    return first, [seconds(fn) for _ in range(repeats)]
 
 
 def bench_env_only(env_name: str, envs: int, steps: int, repeats: int) -> dict:
@@ -177,17 +177,11 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
 def interleaved(calls: list, repeats: int) -> list[tuple[float, list[float]]]:
     """(first call seconds, [steady-state seconds]) per call, the repeats taken in turn
     (A, B, C, A, B, C, ...) so that a noisy neighbour slows every row alike."""
-    firsts = []
-    for fn in calls:
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        firsts.append(time.perf_counter() - start)
+    firsts = [seconds(fn) for fn in calls]
     times = [[] for _ in calls]
     for _ in range(repeats):
         for fn, out in zip(calls, times):
-            start = time.perf_counter()
-            jax.block_until_ready(fn())
-            out.append(time.perf_counter() - start)
+            out.append(seconds(fn))
     return list(zip(firsts, times))
 
 
@@ -273,11 +267,9 @@ def sbx_call(ensemble: int, updates: int, batch: int, warmup_steps: int, steps: 
     model = SAC("MlpPolicy", gym.make("Hopper-v5"), batch_size=batch, gradient_steps=updates,
                 train_freq=1, learning_starts=warmup_steps, buffer_size=1_000_000, seed=0,
                 policy_kwargs={"n_critics": ensemble, "net_arch": [256, 256]}, verbose=0)
-    calls = []
-
     def call():
-        model.learn(total_timesteps=steps if calls else warmup_steps + steps, reset_num_timesteps=not calls)
-        calls.append(steps)
+        first = model.num_timesteps == 0  # the first call also takes the warm-up steps
+        model.learn(total_timesteps=warmup_steps + steps if first else steps, reset_num_timesteps=first)
 
     row = {"kind": "sbx-sac", "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
            "seeds": 1, "batch_size": batch}
