@@ -73,9 +73,9 @@ class MjxDriver:
         trainer = make_mjx_train(local, env, eval_env, spread.axis_name)
         self.cfg, self.spread = cfg, spread
         keys = spread.init_keys(seed_keys(cfg))
-        self.state = programs.compile("init", jax.jit(spread.per_seed(trainer.init)), keys)(keys)
-        self._chunk = programs.lazy_flat("chunk", spread.per_seed(trainer.chunk, shared=2),
-                                         donate_state=True, returns_state=True)
+        # Init traces the MJX reset: a lowered program from the cache skips that (seconds on a GPU).
+        self.state = programs.compile_flat("init", spread.per_seed(trainer.init), keys)(keys)
+        self._chunk = programs.lazy_flat("chunk", spread.per_seed(trainer.chunk, shared=2), donate_state=True)
         if spread.data:  # the parameters are replicated: evaluate device 0's copy
             self._evaluate = programs.lazy("evaluate", jax.jit(parallel.map_seeds(
                 trainer.evaluate, spread.local_seeds, seeded=2)))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickle
 import time
 from importlib import metadata
 from pathlib import Path
@@ -117,6 +118,24 @@ def _deferred(compile_for: Callable) -> Callable:
     return call
 
 
+def _pickled(tree) -> bytes | None:
+    """A treedef as bytes, or None where a node's data does not pickle."""
+    try:
+        return pickle.dumps(tree)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None
+
+
+def _store(path: Path, data: bytes | None) -> None:
+    """Writes ``data`` to ``path`` atomically (a reader never sees half a file); None: nothing."""
+    if data is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
 def _can_serialize() -> bool:
     """Exported programs serialize through flatbuffers; without it only the XLA cache is used."""
     try:
@@ -133,8 +152,9 @@ class Programs:
     lowered programs (module docstring)."""
 
     def __init__(self, on_compile: Callable[[str], None] | None = None,
-                 lowered: Path | None = None, fingerprint: str | None = None):
+                 lowered: Path | None = None, fingerprint: str | None = None, started: float | None = None):
         self.records: dict[str, dict] = {}
+        self._started = started  # time.time() of the run's start: records say when each began
         self._on_compile = on_compile or (lambda name: None)
         self._lowered = lowered if fingerprint and _can_serialize() else None
         self._fingerprint = fingerprint
@@ -149,7 +169,9 @@ class Programs:
         lowered_at = time.perf_counter()
         hits, misses = _EVENTS["hits"], _EVENTS["misses"]
         compiled = lowered.compile()
-        self.records[name] = {"lower_s": round(lowered_at - start, 3),
+        began = time.time() - (time.perf_counter() - start)
+        self.records[name] = {**({"at_s": round(began - self._started, 3)} if self._started else {}),
+                              "lower_s": round(lowered_at - start, 3),
                               "compile_s": round(time.perf_counter() - lowered_at, 3),
                               "cache_hit": _EVENTS["hits"] > hits and _EVENTS["misses"] == misses,
                               **extra}
@@ -163,45 +185,40 @@ class Programs:
         """``compile_flat`` at the first call, for its arguments."""
         return _deferred(lambda *args: self.compile_flat(name, fn, *args, **kw))
 
-    def compile_flat(self, name: str, fn: Callable, *args, donate_state: bool = False,
-                     returns_state: bool = False) -> Callable:
-        """Like ``compile(name, jax.jit(fn), *args)`` for ``fn(state, *rest)`` on one device, the
-        lowered program kept in (and read from) the ``lowered`` cache. The program works on
-        flat leaves (exported programs keep only built-in pytrees); with ``returns_state``,
-        ``fn`` returns ``(state, metrics)`` and the new state has the input state's structure."""
+    def compile_flat(self, name: str, fn: Callable, *args, donate_state: bool = False) -> Callable:
+        """Like ``compile(name, jax.jit(fn), *args)`` on one device, the lowered program kept in
+        (and read from) the ``lowered`` cache. Exported programs keep only built-in pytrees, so
+        the program works on flat leaves and the output's structure is kept beside it (a
+        pickled treedef: with it a hit traces nothing, not even to learn what ``fn`` returns).
+        ``donate_state`` donates the first argument's buffers."""
         if self._lowered is None or jax.device_count() > 1:
             return self.compile(name, jax.jit(fn, donate_argnums=0 if donate_state else ()), *args)
         from jax import export
 
         leaves, in_tree = jax.tree.flatten(args)
-        state_tree = jax.tree.structure(args[0])
-        n_state = state_tree.num_leaves
+        traced: dict = {}
 
         def flat(*xs):
-            out = fn(*jax.tree.unflatten(in_tree, xs))
-            return (jax.tree.leaves(out[0]), out[1]) if returns_state else out
+            out_leaves, traced["tree"] = jax.tree.flatten(fn(*jax.tree.unflatten(in_tree, xs)))
+            return out_leaves
 
-        donate = tuple(range(n_state)) if donate_state else ()
+        donate = tuple(range(jax.tree.structure(args[0]).num_leaves)) if donate_state else ()
         self._on_compile(name)
         start = time.perf_counter()
         path = self._lowered / f"{name}-{self._key(name, args)}.bin"
-        from_cache = path.exists()
+        tree_path = path.with_suffix(".tree")
+        from_cache = path.exists() and tree_path.exists()
         if from_cache:
             exported = export.deserialize(bytearray(path.read_bytes()))
+            out_tree = pickle.loads(tree_path.read_bytes())
         else:
             exported = export.export(jax.jit(flat, donate_argnums=donate))(*leaves)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_bytes(exported.serialize())
-            tmp.replace(path)
+            out_tree = traced["tree"]
+            _store(tree_path, _pickled(out_tree))
+            _store(path, exported.serialize())
         lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
         compiled = self._finish(name, start, lowered, lowered_from_cache=from_cache)
-
-        def call(*call_args):
-            out = compiled(*jax.tree.leaves(call_args))
-            return (jax.tree.unflatten(state_tree, out[0]), out[1]) if returns_state else out
-
-        return call
+        return lambda *call_args: jax.tree.unflatten(out_tree, compiled(*jax.tree.leaves(call_args)))
 
     def _key(self, name: str, args) -> str:
         """The inputs' structure by key paths (a treedef's text holds object addresses), with

@@ -133,6 +133,7 @@ def train(cfg: Config) -> dict:
     parallel.check_divisible(cfg, devices, backend)
     spread = parallel.Spread(cfg, devices)
     estimate = reliability.preflight(cfg, task.obs_size, task.action_size)
+    startup = {"device_ready_s": time.time() - started}  # the backend is up: preflight asked it
     out = make_out_dir(cfg)
     if cfg.resume:
         check_devices(out, spread)
@@ -150,13 +151,16 @@ def train(cfg: Config) -> dict:
         logger.say(f"resuming {out} from env_steps {meta['env_steps']:,}")
     programs = Programs(on_compile=lambda name: logger.status(f"compiling the {name} program"),
                         lowered=cache / "lowered" if cache else None,
-                        fingerprint=fingerprint(cfg) if cache else None)
+                        fingerprint=fingerprint(cfg) if cache else None, started=started)
     try:
         with reliability.SignalStop() as stop:
+            startup["driver_start_s"] = time.time() - started
             driver = DRIVERS[backend](cfg, spread, programs)
+            startup["driver_ready_s"] = time.time() - started  # envs built, init compiled and run
             if meta:
                 driver.restore(ckpt, ckpt.latest())
             summary = _loop(cfg, driver, logger, ckpt, stop, meta, out, started)
+            summary["startup"] = startup | summary["startup"]
     finally:
         logger.close()
         ckpt.close()
@@ -178,13 +182,14 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
     meta = meta or {"iteration": 0, "env_steps": 0, "eval_count": 0, "last_eval": None, "elapsed": 0.0}
     t0 = started - meta["elapsed"]  # time/elapsed and wall_s continue across resumes
     iteration, warmup, E = meta["iteration"], cfg.warmup_vector_steps, cfg.parallel_envs
-    first_learning_log = None
+    first_learning_log, startup = None, {}
     points = log_points(cfg, iteration)
     for end in points:
         learning = iteration >= warmup
         logger.status("training" if learning else "warm-up (uniform random actions)")
         tick = time.time()
         metrics = driver.advance(iteration, end - iteration, learning)
+        startup.setdefault("first_chunk_done_s", time.time() - started)
         before, iteration = iteration * E, end
         record = {"env_steps": end * E, "time/sps": (end * E - before) / max(time.time() - tick, 1e-9),
                   "time/elapsed": time.time() - t0, "time/learning": learning, **metrics}
@@ -206,7 +211,8 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
                 f"stopped by {stop.requested} at env_steps={end * E:,}; checkpoint written: "
                 f"continue with: python -m dea_mjx.run resume=true out_dir={out}")
     return {"env_steps": iteration * E, "eval_return": meta["last_eval"],
-            "wall_s": time.time() - t0, "start_to_first_learning_log_s": first_learning_log}
+            "wall_s": time.time() - t0, "start_to_first_learning_log_s": first_learning_log,
+            "startup": startup | {"first_learning_log_s": first_learning_log}}
 
 
 def _listify(x):

@@ -138,10 +138,14 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     warm = json.loads((second / "summary.json").read_text())["compile"]
     assert set(cold["programs"]) == {"init", "chunk", "evaluate"}  # warm-up shares the chunk
     assert cold["cache_hits"] == 0 and warm["cache_hits"] == warm["compiled"] == 3
-    assert cold["lowered_from_cache"] == 0 and warm["lowered_from_cache"] == 2  # chunk, evaluate
+    assert cold["lowered_from_cache"] == 0 and warm["lowered_from_cache"] == 3  # nothing traced
     cold_rows, warm_rows = (read_metrics(d / "metrics.jsonl") for d in (first, second))
     strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]  # noqa: E731
     assert strip(cold_rows) == strip(warm_rows)  # a reused program computes the same run
     assert warm["cache_dir"] == str(tmp_path / "cache")
     assert sum(p["compile_s"] for p in warm["programs"].values()) < sum(
         p["compile_s"] for p in cold["programs"].values())
+    startup = json.loads((second / "summary.json").read_text())["startup"]
+    assert list(startup) == ["device_ready_s", "driver_start_s", "driver_ready_s", "first_chunk_done_s",
+                             "first_learning_log_s"]
+    assert list(startup.values()) == sorted(startup.values())  # a timeline, in the order it ran

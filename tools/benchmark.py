@@ -304,6 +304,7 @@ def bench_compile(env_name: str, envs: int, seeds: int, sets: tuple[str, ...], q
                          "seeds": seeds, "total_steps": total, "sets": list(sets),
                          "process_s": time.perf_counter() - start, "wall_s": summary["wall_s"],
                          "start_to_first_learning_log_s": summary["start_to_first_learning_log_s"],
+                         "startup": summary.get("startup"),
                          "programs": summary["compile"]["programs"],
                          "compile_s": summary["compile"]["seconds"],
                          "cache_hits": summary["compile"]["cache_hits"]})
