@@ -355,6 +355,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     results, began = [], time.perf_counter()
+
+    def save() -> dict:  # after every row: a run cut short keeps the rows it finished
+        report = {"device": device_info(), "date": time.strftime("%Y-%m-%d"), "argv": sys.argv[1:],
+                  "results": results, "total_s": time.perf_counter() - began}
+        if args.out:
+            tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+            tmp.write_text(json.dumps(report, indent=2))
+            tmp.replace(args.out)
+        return report
     if args.quick:
         envs, parallel, iters, repeats, steps = (args.envs or "cartpole-balance").split(","), [2, 8], 20, 3, 10
         faithful = [(2, 1, 1), (10, 20, 1), (10, 20, 2)]
@@ -368,11 +377,13 @@ def main(argv=None) -> int:
         for n in parallel:
             results.append(bench_env_only(name, n, iters, repeats))
             print(json.dumps(results[-1]), flush=True)
+            save()
             results.append(bench_massive(name, n, iters, repeats, (
                 "ensemble_size=10", "updates_per_step=1", "batch_size=256",
                 f"buffer_size={100_000 if args.quick else 1_000_000}")))
             results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
             print(json.dumps(results[-1]), flush=True)
+            save()
     for name in envs if "peer" in modes else []:
         for n in parallel:  # like next to like: ours with Brax SAC's 2 critics and min rule
             prefill = 256 if args.quick else 8192
@@ -380,9 +391,11 @@ def main(argv=None) -> int:
                 "algo=sac", "ensemble_size=2", "updates_per_step=1", "batch_size=256",
                 f"buffer_size={100_000 if args.quick else 1_000_000}")))
             print(json.dumps(results[-1]), flush=True)
+            save()
             results.append(bench_brax_sac(name, n, 1, 256, 40 * n + prefill if args.quick else 1_000_000, prefill))
             results[-1]["ours_n2_over_brax"] = results[-2]["env_steps_per_s"] / results[-1]["env_steps_per_s"]
             print(json.dumps(results[-1]), flush=True)
+            save()
     for name in envs if "pair" in modes else []:  # our massive preset's settings on both sides
         for n in parallel:
             prefill = 256 if args.quick else 8192
@@ -400,17 +413,20 @@ def main(argv=None) -> int:
             for row in (*ours, brax):
                 results.append(row)
                 print(json.dumps(row), flush=True)
+                save()
     for name in envs if "preset" in modes else []:  # the massive preset as trained, 1..S seeds
         for n in parallel:
             for seeds in [int(x) for x in args.seeds.split(",")]:
                 results.append(bench_massive(name, n, max(iters // 4, 2), repeats,
                                              ("regime=massive", f"seeds={seeds}", *args.set)))
                 print(json.dumps(results[-1]), flush=True)
+                save()
     for name in envs if "compile" in modes else []:  # cold vs warm compilation cache, real runs
         for n in parallel:
             for row in bench_compile(name, n, int(args.seeds.split(",")[0]), tuple(args.set), args.quick):
                 results.append(row)
                 print(json.dumps(row), flush=True)
+                save()
     if "replay" in modes:  # the host path's update at N = 2, UTD 1, one seed: 1k vs 1M rows
         runs = {}
         for _ in range(2):  # interleaved, so a noisy neighbour hits both sizes alike
@@ -424,6 +440,7 @@ def main(argv=None) -> int:
                             "updates_per_s_total": statistics.median(rates)})
         results[-1]["cost_over_1k_rows"] = results[-2]["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
         print(json.dumps(results[-2:]), flush=True)
+        save()
     if "sbx" in modes:  # ours (SAC rule and DEA) and sbx's SAC, same settings, one process, interleaved
         sbx_steps = 20 if args.quick else 100
         callers = [faithful_call(11, 3, 10, 20, 1, sbx_steps, buffer=1_000_000, overrides=(f"algo={algo}",))
@@ -436,13 +453,12 @@ def main(argv=None) -> int:
         for row in rows:
             results.append(row)
             print(json.dumps(row), flush=True)
+            save()
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
         print(json.dumps(results[-1]), flush=True)
-    report = {"device": device_info(), "date": time.strftime("%Y-%m-%d"), "argv": sys.argv[1:],
-              "results": results, "total_s": time.perf_counter() - began}
-    if args.out:
-        args.out.write_text(json.dumps(report, indent=2))
+        save()
+    report = save()
     print(markdown(results))
     print(f"benchmark: {len(results)} rows in {report['total_s']:.0f} s on {device_info()['device']}")
     return 0
