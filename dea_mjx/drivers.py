@@ -131,11 +131,11 @@ class HostDriver:
         trainer = make_host_train(cfg, task.obs_size, task.action_size, E)
         self.cfg, self.S, self.E = cfg, S, E
         keys = spread.place_seeds(seed_keys(cfg))
-        self.state = programs.compile("init", jax.jit(spread.per_seed(trainer.init)), keys)(keys)
-        self._step = programs.lazy("step", jax.jit(host_step(spread, trainer), donate_argnums=0))
-        self._first = programs.lazy("first_action", jax.jit(spread.per_seed(trainer.first_action,
-                                                                            seeded=2, shared=1)))
-        self._greedy = programs.lazy("evaluate", jax.jit(spread.per_seed(trainer.greedy, seeded=2)))
+        # Every program through the cache of lowered programs: a warm start traces no learner.
+        self.state = programs.compile_flat("init", spread.per_seed(trainer.init), keys)(keys)
+        self._step = programs.lazy_flat("step", host_step(spread, trainer), donate_state=True)
+        self._first = programs.lazy_flat("first_action", spread.per_seed(trainer.first_action, seeded=2, shared=1))
+        self._greedy = programs.lazy_flat("evaluate", spread.per_seed(trainer.greedy, seeded=2))
         self.obs = self._shaped(self.env.reset())
         self.action = None  # the first action is drawn by the first advance (or restored)
         self.returns = np.zeros(S * E)

@@ -26,8 +26,6 @@ from typing import Any, NamedTuple
 import flax.struct
 import jax
 import jax.numpy as jnp
-from brax.training import acme
-from brax.training.acme import running_statistics
 
 from dea_mjx import buffer
 from dea_mjx.config import Config
@@ -63,17 +61,25 @@ class Core(NamedTuple):
     greedy: Any  # (learner params, stats, obs) -> action
 
 
+def running_statistics():
+    """Brax's running observation statistics, imported at first use: importing brax loads the
+    whole MJX stack (~2 s on a CPU), which a host-backend run without normalisation never needs."""
+    from brax.training.acme import running_statistics as module
+
+    return module
+
+
 def make_core(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> Core:
     """``axis_name``: the data-parallel mesh axis (see dea_mjx/parallel.py), None on one device."""
     learner = make_learner(cfg, obs_size, action_size, axis_name)
     updates, batch_size = cfg.updates_per_step, cfg.batch_size
 
     def normalize(stats, obs):
-        return running_statistics.normalize(obs, stats) if cfg.normalize_obs else obs
+        return running_statistics().normalize(obs, stats) if cfg.normalize_obs else obs
 
     def init_state(key, env_state, obs) -> TrainState:
         k_learner, k_run = jax.random.split(key)
-        stats = (running_statistics.init_state(acme.specs.Array((obs_size,), jnp.float32))
+        stats = (running_statistics().init_state(jax.ShapeDtypeStruct((obs_size,), jnp.float32))
                  if cfg.normalize_obs else jnp.zeros(()))
         return TrainState(
             learner=learner.init(k_learner),
@@ -120,7 +126,7 @@ def _record(state: TrainState, obs, action, step, reward_scale: float, axis_name
                 terminated=step.terminated.astype(jnp.float32))
     stats = state.obs_stats
     if not isinstance(stats, jax.Array):  # running statistics are on
-        stats = running_statistics.update(stats, obs, pmap_axis_name=axis_name)
+        stats = running_statistics().update(stats, obs, pmap_axis_name=axis_name)
     return state.replace(replay=buffer.add(state.replay, row), obs_stats=stats,
                          env_steps=state.env_steps + obs.shape[0])
 

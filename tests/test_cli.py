@@ -120,7 +120,9 @@ def test_help_gives_every_key_one_line_of_meaning_from_the_schema():
 
 
 def test_progress_lines_and_the_compile_heartbeat_in_a_log(tmp_path):
-    proc = cli(*merged(TINY, ["progress=true", "total_steps=128", f"out_dir={tmp_path}"]),
+    # An empty cache: with the shared one every program loads in well under the 2 s heartbeat.
+    proc = cli(*merged(TINY, ["progress=true", "total_steps=128", f"out_dir={tmp_path}",
+                              f"compile_cache={tmp_path / 'cache'}"]),
                env={"DEA_MJX_QUIET_S": "2"})
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = proc.stderr.splitlines()
