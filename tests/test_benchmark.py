@@ -40,3 +40,47 @@ def test_interleaved_rows_take_their_repeats_in_turn():
     row = benchmark.with_rates({"seeds": 2}, 1.5, [0.5, 0.25, 1.0], 100)
     assert row["chunk_s"] == 0.5 and row["compile_s"] == 1.0
     assert row["updates_per_s_per_seed"] == 200 and row["updates_per_s_total"] == 400
+
+
+def test_launch_counts_read_the_entry_and_the_largest_loop_body_from_hlo_text():
+    """A hand-written module: fusion bodies and reduction operators are not launches; the loop
+    body's fusions and GEMM custom call are; get-tuple-element and friends are not."""
+    benchmark = load_tool("benchmark")
+    hlo = """HloModule step
+%fused_computation (p: f32[4]) -> f32[4] {
+  %p = f32[4]{0} parameter(0)
+  ROOT %n = f32[4]{0} negate(%p)
+}
+%add (a: f32[], b: f32[]) -> f32[] {
+  %a = f32[] parameter(0)
+  %b = f32[] parameter(1)
+  ROOT %s = f32[] add(%a, %b)
+}
+%body (t: (s32[], f32[4])) -> (s32[], f32[4]) {
+  %t = (s32[], f32[4]{0}) parameter(0)
+  %x = f32[4]{0} get-tuple-element(%t), index=1
+  %f = f32[4]{0} fusion(%x), kind=kLoop, calls=%fused_computation
+  %g = (f32[4]{0}, s8[16]{0}) custom-call(%f, %f), custom_call_target="__cublas$gemm"
+  %i = s32[] get-tuple-element(%t), index=0
+  ROOT %r = (s32[], f32[4]{0}) tuple(%i, %f)
+}
+%cond (t: (s32[], f32[4])) -> pred[] {
+  %t = (s32[], f32[4]{0}) parameter(0)
+  %i = s32[] get-tuple-element(%t), index=0
+  %c = s32[] constant(20)
+  ROOT %lt = pred[] compare(%i, %c), direction=LT
+}
+ENTRY %main (x: f32[4]) -> f32[] {
+  %x = f32[4]{0} parameter(0)
+  %z = s32[] constant(0)
+  %t = (s32[], f32[4]{0}) tuple(%z, %x)
+  %w = (s32[], f32[4]{0}) while(%t), condition=%cond, body=%body
+  %y = f32[4]{0} get-tuple-element(%w), index=1
+  %c = f32[] constant(0)
+  ROOT %sum = f32[] reduce(%y, %c), dimensions={0}, to_apply=%add
+}
+"""
+    counts = benchmark.launches(hlo)
+    assert counts["entry"] == 1  # the reduce
+    assert counts["largest_loop_body"] == 2
+    assert counts["largest_loop_body_by_opcode"] == {"fusion": 1, "custom-call": 1}

@@ -11,8 +11,10 @@ backend reports it) and replay bytes. ``--markdown`` prints the table.
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import platform
+import re
 import statistics
 import sys
 import time
@@ -138,13 +140,16 @@ def faithful_call(obs_size: int, action_size: int, ensemble: int, updates: int, 
     trainer = make_host_train(cfg, obs_size, action_size, 1)
     spread = Spread(cfg, 1)  # the seeds mapped as training maps them
     state = jax.jit(spread.per_seed(trainer.init))(seed_keys(cfg))
-    step_fn = jax.jit(host_step(spread, trainer), donate_argnums=0)
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(seeds, 1, obs_size)).astype(np.float32)
     action = np.zeros((seeds, 1, action_size), np.float32)
     env_step = EnvStep(obs, obs, np.ones((seeds, 1), np.float32), np.zeros((seeds, 1), bool),
                        np.zeros((seeds, 1), bool))
     box, learning = {"state": state}, jnp.bool_(True)
+    start = time.perf_counter()  # compiled ahead, so the program's kernels can be counted
+    step_fn = jax.jit(host_step(spread, trainer), donate_argnums=0).lower(
+        state, obs, action, env_step, obs, learning).compile()
+    ahead_s = time.perf_counter() - start
 
     def call():
         for _ in range(steps):
@@ -153,14 +158,52 @@ def faithful_call(obs_size: int, action_size: int, ensemble: int, updates: int, 
         return act
 
     row = {"kind": cfg.algo, "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
-           "seeds": seeds, "batch_size": batch}
+           "seeds": seeds, "batch_size": batch, "compile_ahead_s": ahead_s,
+           "launches": launches(step_fn.as_text())}
     return call, row
+
+
+_OPCODE = re.compile(r"^\s*(?:ROOT\s+)?%?[\w.\-]+\s*=\s*(?:\([^=]*?\)|\S+)\s+([\w\-]+)\(")
+_NOT_LAUNCHED = {"parameter", "constant", "get-tuple-element", "tuple", "bitcast", "while",
+                 "conditional", "call", "after-all", "partition-id", "replica-id", "opt-barrier"}
+
+
+def launches(hlo: str) -> dict:
+    """What an optimised program launches, read from its HLO text: the instructions that run
+    as a kernel of their own (a fusion, a GEMM custom call, a copy, ...; on a CPU a loop nest
+    or library call) in the entry computation and in the largest loop body or branch, which
+    in the step program is one update (one iteration of the scan of U). Computations that are a fusion's
+    body, a reduction's or sort's operator or a loop's condition are not counted: they run
+    inside another instruction. A ``lax.cond`` branch counts as a loop body here: with U = 1
+    the update is the learning branch. Approximate (nested loops, e.g. the PRNG's, count once)."""
+    inner = set(re.findall(r"(?:calls|to_apply|condition|comparator)=%?([\w.\-]+)", hlo))
+    bodies = set(re.findall(r"body=%?([\w.\-]+)", hlo))
+    for branches in re.findall(r"branch_computations=\{([^}]*)\}", hlo):
+        bodies |= {b.strip().lstrip("%") for b in branches.split(",")}
+    bodies |= set(re.findall(r"(?:true|false)_computation=%?([\w.\-]+)", hlo))
+    per: dict[str, collections.Counter] = {}
+    name, entry = None, None
+    for line in hlo.splitlines():
+        head = re.match(r"^(ENTRY\s+)?%?([\w.\-]+)\s.*\{\s*$", line)
+        if head:
+            name = head.group(2)
+            entry = name if head.group(1) else entry
+            per[name] = collections.Counter()
+            continue
+        match = _OPCODE.match(line)
+        if match and name is not None and match.group(1) not in _NOT_LAUNCHED:
+            per[name][match.group(1)] += 1
+    loops = sorted((per[b] for b in bodies if b in per and b not in inner), key=lambda c: -sum(c.values()))
+    body = loops[0] if loops else collections.Counter()
+    return {"entry": sum(per.get(entry, {}).values()), "largest_loop_body": sum(body.values()),
+            "largest_loop_body_by_opcode": dict(body.most_common())}
 
 
 def with_rates(row: dict, first: float, times: list[float], updates_per_call: int) -> dict:
     """The row with compile seconds and median updates/s from a caller's timings."""
     med = statistics.median(times)
-    return {**row, "compile_s": first - med, "chunk_s": med,
+    row = dict(row)
+    return {**row, "compile_s": first - med + row.pop("compile_ahead_s", 0.0), "chunk_s": med,
             "updates_per_s_per_seed": updates_per_call / med,
             "updates_per_s_total": row["seeds"] * updates_per_call / med}
 
