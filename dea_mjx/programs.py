@@ -136,6 +136,20 @@ def _store(path: Path, data: bytes | None) -> None:
     tmp.replace(path)
 
 
+def _read_cached(path: Path, tree_path: Path):
+    """(exported program, output treedef) from the lowered cache, or None when either is
+    missing or cannot be read (a damaged file, or a class its treedef names that is gone):
+    the program is then lowered again and the entry rewritten."""
+    from jax import export
+
+    if not (path.exists() and tree_path.exists()):
+        return None
+    try:
+        return export.deserialize(bytearray(path.read_bytes())), pickle.loads(tree_path.read_bytes())
+    except Exception:  # noqa: BLE001 - any unreadable entry is a miss, never a failed run
+        return None
+
+
 def _can_serialize() -> bool:
     """Exported programs serialize through flatbuffers; without it only the XLA cache is used."""
     try:
@@ -207,10 +221,10 @@ class Programs:
         start = time.perf_counter()
         path = self._lowered / f"{name}-{self._key(name, args)}.bin"
         tree_path = path.with_suffix(".tree")
-        from_cache = path.exists() and tree_path.exists()
+        cached = _read_cached(path, tree_path)
+        from_cache = cached is not None
         if from_cache:
-            exported = export.deserialize(bytearray(path.read_bytes()))
-            out_tree = pickle.loads(tree_path.read_bytes())
+            exported, out_tree = cached
         else:
             exported = export.export(jax.jit(flat, donate_argnums=donate))(*leaves)
             out_tree = traced["tree"]

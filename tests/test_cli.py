@@ -151,3 +151,15 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     assert list(startup) == ["device_ready_s", "driver_start_s", "driver_ready_s", "first_chunk_done_s",
                              "first_learning_log_s"]
     assert list(startup.values()) == sorted(startup.values())  # a timeline, in the order it ran
+
+
+def test_a_damaged_lowered_cache_entry_is_lowered_again(tmp_path):
+    args = merged(TINY, ["total_steps=96", f"compile_cache={tmp_path / 'cache'}"])
+    assert cli(*args, f"out_dir={tmp_path / 'first'}").returncode == 0
+    trees = sorted((tmp_path / "cache" / "lowered").glob("*.tree"))
+    assert len(trees) == 3  # init, chunk, evaluate
+    trees[0].write_bytes(b"not a pickle")
+    proc = cli(*args, f"out_dir={tmp_path / 'second'}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    warm = json.loads((tmp_path / "second" / "summary.json").read_text())["compile"]
+    assert warm["lowered_from_cache"] == 2 and warm["cache_hits"] == 3  # one lowered again, XLA's hit
