@@ -19,6 +19,9 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from dea_mjx.reliability import write_atomic
+
+
 class Checkpointer:
     def __init__(self, directory: Path, keep: int):
         self.directory = Path(directory).absolute()
@@ -33,9 +36,7 @@ class Checkpointer:
 
     def save(self, step: int, state: Any, meta: dict, host: Any = None) -> None:
         if host is not None:
-            tmp = self.directory / f"host_{step}.pkl.tmp"
-            tmp.write_bytes(pickle.dumps(host))
-            tmp.replace(self._host_path(step))
+            write_atomic(self._host_path(step), pickle.dumps(host))
         self.manager.save(step, args=ocp.args.Composite(
             state=ocp.args.StandardSave(_nonempty_leaves(state)), meta=ocp.args.JsonSave(meta)))
         self.manager.wait_until_finished()

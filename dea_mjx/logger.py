@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dea_mjx.reliability import write_atomic
+
 
 def to_json_value(value):
     """Scalars stay scalars; a per-seed vector becomes a list; NaN becomes null."""
@@ -166,6 +168,4 @@ def truncate_metrics(path, env_steps: int) -> None:
         return
     keep = [line for line in path.read_text().splitlines()
             if line.strip() and json.loads(line)["env_steps"] <= env_steps]
-    tmp = path.with_suffix(".jsonl.tmp")
-    tmp.write_text("".join(line + "\n" for line in keep))
-    tmp.replace(path)
+    write_atomic(path, "".join(line + "\n" for line in keep))

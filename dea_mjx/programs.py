@@ -28,6 +28,7 @@ from typing import Any, Callable
 import jax
 
 from dea_mjx.config import ConfigError
+from dea_mjx.reliability import write_atomic
 
 _EVENTS = {"hits": 0, "misses": 0}
 
@@ -128,12 +129,9 @@ def _pickled(tree) -> bytes | None:
 
 def _store(path: Path, data: bytes | None) -> None:
     """Writes ``data`` to ``path`` atomically (a reader never sees half a file); None: nothing."""
-    if data is None:
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+    if data is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, data)
 
 
 def _read_cached(path: Path, tree_path: Path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -19,6 +20,20 @@ class DivergenceError(RuntimeError):
 
 class StopRequested(RuntimeError):
     """SIGINT/SIGTERM arrived; a checkpoint was written at the last chunk boundary."""
+
+
+# ---------------------------------------------------------------- files
+
+def write_atomic(path, data: bytes | str) -> None:
+    """Writes ``data`` to ``path`` through ``<path>.tmp`` and a rename: a run stopped mid-write
+    leaves the previous file whole, never half of a new one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    if isinstance(data, str):
+        tmp.write_text(data)
+    else:
+        tmp.write_bytes(data)
+    tmp.replace(path)
 
 
 # ---------------------------------------------------------------- memory preflight

@@ -56,9 +56,7 @@ def write_config(cfg: Config, out: Path, backend: str, spread: parallel.Spread) 
     resolved["derived"] = {"replay_ratio": cfg.replay_ratio, "vector_steps": cfg.vector_steps,
                            "total_updates": total_updates(cfg, backend),
                            "platform": jax.default_backend(), **spread.describe()}
-    tmp = out / "config.yaml.tmp"
-    tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(resolved)))
-    tmp.replace(out / "config.yaml")
+    reliability.write_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(resolved)))
 
 
 def total_updates(cfg: Config, backend: str) -> int:
@@ -71,10 +69,7 @@ def save_params(out: Path, learner_state) -> None:
     """The final learner state (params, targets, κ, α, optimiser states) as msgpack."""
     from flax import serialization
 
-    data = serialization.to_bytes(jax.device_get(learner_state))
-    tmp = out / "params.msgpack.tmp"
-    tmp.write_bytes(data)
-    tmp.replace(out / "params.msgpack")
+    reliability.write_atomic(out / "params.msgpack", serialization.to_bytes(jax.device_get(learner_state)))
 
 
 def log_points(cfg: Config, start: int) -> list[int]:
@@ -171,9 +166,7 @@ def train(cfg: Config) -> dict:
                 "peak_device_bytes": stats.get("peak_bytes_in_use"),
                 "estimated_bytes": estimate["total"], **spread.describe(),
                 "replica_gap": spread.replica_gap(driver.state.learner)}
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    tmp.replace(out / "summary.json")
+    reliability.write_atomic(out / "summary.json", json.dumps(summary, indent=2))
     return summary
 
 
