@@ -27,6 +27,8 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dea_mjx.reliability import write_atomic  # noqa: E402
+
 
 def device_info() -> dict:
     dev = jax.devices()[0]
@@ -399,14 +401,18 @@ def main(argv=None) -> int:
 
     results, began = [], time.perf_counter()
 
-    def save() -> dict:  # after every row: a run cut short keeps the rows it finished
+    def save() -> dict:
         report = {"device": device_info(), "date": time.strftime("%Y-%m-%d"), "argv": sys.argv[1:],
                   "results": results, "total_s": time.perf_counter() - began}
         if args.out:
-            tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-            tmp.write_text(json.dumps(report, indent=2))
-            tmp.replace(args.out)
+            write_atomic(args.out, json.dumps(report, indent=2))
         return report
+
+    def emit(*rows: dict) -> None:  # saved after every row: a run cut short keeps what it finished
+        results.extend(rows)
+        print(json.dumps(rows[0] if len(rows) == 1 else list(rows)), flush=True)
+        save()
+
     if args.quick:
         envs, parallel, iters, repeats, steps = (args.envs or "cartpole-balance").split(","), [2, 8], 20, 3, 10
         faithful = [(2, 1, 1), (10, 20, 1), (10, 20, 2)]
@@ -418,27 +424,21 @@ def main(argv=None) -> int:
     modes = args.modes.split(",")
     for name in envs if "massive" in modes else []:
         for n in parallel:
-            results.append(bench_env_only(name, n, iters, repeats))
-            print(json.dumps(results[-1]), flush=True)
-            save()
-            results.append(bench_massive(name, n, iters, repeats, (
+            env_only = bench_env_only(name, n, iters, repeats)
+            emit(env_only)
+            ours = bench_massive(name, n, iters, repeats, (
                 "ensemble_size=10", "updates_per_step=1", "batch_size=256",
-                f"buffer_size={100_000 if args.quick else 1_000_000}")))
-            results[-1]["ours_over_env_only"] = results[-1]["env_steps_per_s"] / results[-2]["env_steps_per_s"]
-            print(json.dumps(results[-1]), flush=True)
-            save()
+                f"buffer_size={100_000 if args.quick else 1_000_000}"))
+            emit(ours | {"ours_over_env_only": ours["env_steps_per_s"] / env_only["env_steps_per_s"]})
     for name in envs if "peer" in modes else []:
         for n in parallel:  # like next to like: ours with Brax SAC's 2 critics and min rule
             prefill = 256 if args.quick else 8192
-            results.append(bench_massive(name, n, iters, repeats, (
+            ours = bench_massive(name, n, iters, repeats, (
                 "algo=sac", "ensemble_size=2", "updates_per_step=1", "batch_size=256",
-                f"buffer_size={100_000 if args.quick else 1_000_000}")))
-            print(json.dumps(results[-1]), flush=True)
-            save()
-            results.append(bench_brax_sac(name, n, 1, 256, 40 * n + prefill if args.quick else 1_000_000, prefill))
-            results[-1]["ours_n2_over_brax"] = results[-2]["env_steps_per_s"] / results[-1]["env_steps_per_s"]
-            print(json.dumps(results[-1]), flush=True)
-            save()
+                f"buffer_size={100_000 if args.quick else 1_000_000}"))
+            emit(ours)
+            brax = bench_brax_sac(name, n, 1, 256, 40 * n + prefill if args.quick else 1_000_000, prefill)
+            emit(brax | {"ours_n2_over_brax": ours["env_steps_per_s"] / brax["env_steps_per_s"]})
     for name in envs if "pair" in modes else []:  # our massive preset's settings on both sides
         for n in parallel:
             prefill = 256 if args.quick else 8192
@@ -454,36 +454,30 @@ def main(argv=None) -> int:
             for row in ours:
                 row["over_brax"] = row["env_steps_per_s"] / brax["env_steps_per_s"]
             for row in (*ours, brax):
-                results.append(row)
-                print(json.dumps(row), flush=True)
-                save()
+                emit(row)
     for name in envs if "preset" in modes else []:  # the massive preset as trained, 1..S seeds
         for n in parallel:
             for seeds in [int(x) for x in args.seeds.split(",")]:
-                results.append(bench_massive(name, n, max(iters // 4, 2), repeats,
-                                             ("regime=massive", f"seeds={seeds}", *args.set)))
-                print(json.dumps(results[-1]), flush=True)
-                save()
+                emit(bench_massive(name, n, max(iters // 4, 2), repeats,
+                                   ("regime=massive", f"seeds={seeds}", *args.set)))
     for name in envs if "compile" in modes else []:  # cold vs warm compilation cache, real runs
         for n in parallel:
             for row in bench_compile(name, n, int(args.seeds.split(",")[0]), tuple(args.set), args.quick):
-                results.append(row)
-                print(json.dumps(row), flush=True)
-                save()
+                emit(row)
     if "replay" in modes:  # the host path's update at N = 2, UTD 1, one seed: 1k vs 1M rows
         runs = {}
         for _ in range(2):  # interleaved, so a noisy neighbour hits both sizes alike
             for rows in (1_000, 1_000_000):
                 runs.setdefault(rows, []).append(
                     bench_faithful(11, 3, 2, 1, 1, 50 if args.quick else 200, repeats, buffer=rows))
+        sized = []
         for rows, rows_runs in runs.items():  # the size's first run, its rate the median of all
             rates = [r["updates_per_s_per_seed"] for r in rows_runs]
-            results.append({**rows_runs[0], "buffer_rows": rows, "rates_per_run": rates,
-                            "updates_per_s_per_seed": statistics.median(rates),
-                            "updates_per_s_total": statistics.median(rates)})
-        results[-1]["cost_over_1k_rows"] = results[-2]["updates_per_s_per_seed"] / results[-1]["updates_per_s_per_seed"]
-        print(json.dumps(results[-2:]), flush=True)
-        save()
+            sized.append({**rows_runs[0], "buffer_rows": rows, "rates_per_run": rates,
+                          "updates_per_s_per_seed": statistics.median(rates),
+                          "updates_per_s_total": statistics.median(rates)})
+        sized[-1]["cost_over_1k_rows"] = sized[-2]["updates_per_s_per_seed"] / sized[-1]["updates_per_s_per_seed"]
+        emit(*sized)
     if "sbx" in modes:  # ours (SAC rule and DEA) and sbx's SAC, same settings, one process, interleaved
         sbx_steps = 20 if args.quick else 100
         callers = [faithful_call(11, 3, 10, 20, 1, sbx_steps, buffer=1_000_000, overrides=(f"algo={algo}",))
@@ -494,13 +488,9 @@ def main(argv=None) -> int:
         for row in rows[:2]:
             row["over_sbx"] = row["updates_per_s_per_seed"] / rows[2]["updates_per_s_per_seed"]
         for row in rows:
-            results.append(row)
-            print(json.dumps(row), flush=True)
-            save()
+            emit(row)
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
-        results.append(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
-        print(json.dumps(results[-1]), flush=True)
-        save()
+        emit(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
     report = save()
     print(markdown(results))
     print(f"benchmark: {len(results)} rows in {report['total_s']:.0f} s on {device_info()['device']}")
