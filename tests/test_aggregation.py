@@ -23,6 +23,15 @@ def test_disagreement_matches_pairwise_loop(n):
     np.testing.assert_allclose(agg.disagreement(q), brute_force_disagreement(q), rtol=1e-5, atol=1e-5)
 
 
+def test_disagreement_gradient_is_the_pairwise_signs():
+    """dδ/dq_k = Σ_j sign(q_k − q_j) / C(N, 2): the actor's gradient through Q̃_κ = m + κ δ."""
+    n = 5
+    q = jax.random.normal(jax.random.PRNGKey(7), (n, 3))
+    grad = jax.grad(lambda v: jnp.sum(agg.disagreement(v)))(q)
+    signs = np.sign(np.asarray(q)[:, None] - np.asarray(q)[None, :]).sum(axis=1)
+    np.testing.assert_allclose(grad, signs / (n * (n - 1) / 2), rtol=1e-6, atol=1e-7)
+
+
 def test_disagreement_hand_values():
     q = jnp.array([[1.0], [4.0], [0.0]])  # pairs: 3, 1, 4 -> mean 8/3
     np.testing.assert_allclose(agg.disagreement(q), [8.0 / 3.0], rtol=1e-6)
