@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import os
 import platform
 import re
 import statistics
@@ -33,7 +34,8 @@ from dea_mjx.reliability import write_atomic  # noqa: E402
 def device_info() -> dict:
     dev = jax.devices()[0]
     return {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)),
-            "jax": jax.__version__, "host": platform.machine(), "devices": jax.device_count()}
+            "jax": jax.__version__, "host": platform.machine(), "devices": jax.device_count(),
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}  # e.g. an autotuning level under test
 
 
 def peak_bytes() -> int | None:
