@@ -21,17 +21,19 @@ RULES = ("dea", "redq", "sac")
 def disagreement(q: jax.Array) -> jax.Array:
     """Ensemble disagreement δ({q_i}) = (1 / C(N, 2)) Σ_{i>j} |q_i − q_j| (paper, Sec. 5).
 
-    Computed as the sum over all N² ordered pairs (each unordered pair twice, the diagonal
-    zero) divided by N (N − 1): one elementwise-and-reduce that XLA fuses into its neighbours.
-    A sort-based O(N log N) form launches a sort kernel of its own per call (five per DEA
-    update) and a gather in its gradient; for ensembles of tens of members the N² gaps
-    cost less. Exactly 0 (and finite) when all members agree. ``q[N, ...] -> [...]``.
+    Computed in O(N log N) from the sorted values: with q_(0) ≤ … ≤ q_(N−1),
+    Σ_{i>j} |q_i − q_j| = Σ_k (2k − N + 1) q_(k). The result is exactly 0 (and finite)
+    when all members agree. ``q[N, ...] -> [...]``.
     """
     n = q.shape[0]
     if n < 2:
         raise ValueError(f"disagreement needs an ensemble of at least 2 members, got N={n}")
-    gaps = jnp.abs(q[:, None] - q[None, :])
-    return jnp.sum(gaps, axis=(0, 1)) / (n * (n - 1))
+    q_sorted = jnp.sort(q, axis=0)
+    weights = (2.0 * jnp.arange(n) - n + 1.0).astype(q.dtype)
+    weights = weights.reshape((n,) + (1,) * (q.ndim - 1))
+    pair_count = n * (n - 1) / 2.0
+    # Rounding can leave a tiny negative value where members agree; δ ≥ 0 by definition.
+    return jnp.maximum(jnp.sum(weights * q_sorted, axis=0) / pair_count, 0.0)
 
 
 def dea(q: jax.Array, kappa: jax.Array) -> jax.Array:
