@@ -36,7 +36,7 @@ action_repeat: 1
 eval_every: 250000
 eval_episodes: 10
 log_every: 125000
-out_dir: /tmp/st/cheetah-run/dea
+out_dir: docs/results/study_h100_partial/cheetah-run/dea
 progress: false
 checkpoint_every: 0
 keep: 2
