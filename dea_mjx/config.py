@@ -61,6 +61,8 @@ class Config:
     ensemble_size: int = key(2, "N, critics in the ensemble (>= 2)")
     hidden_sizes: tuple[int, ...] = key((256, 256), "MLP widths of actor and critics")
     critic_layer_norm: bool = key(False, "LayerNorm after each critic hidden layer")
+    critic_members: str = key("auto", "how the N critics run: vmap (one batched matmul per layer) | "
+                                      "loop (member by member) | auto (loop on a CPU with critic_layer_norm, else vmap)")
     gamma: float = key(0.99, "discount")
     tau: float = key(0.005, "Polyak rate of the target critics")
     actor_lr: float = key(3e-4, "Adam step size of the actor")
@@ -273,6 +275,8 @@ def validate(cfg: Config) -> None:
     _require(len(cfg.hidden_sizes) > 0 and all(h > 0 for h in cfg.hidden_sizes),
              f"hidden_sizes must be a non-empty list of positive widths, got {list(cfg.hidden_sizes)} "
              f"(for example hidden_sizes=[256,256])")
+    _require(cfg.critic_members in ("auto", "vmap", "loop"),
+             f"critic_members must be 'auto', 'vmap' or 'loop', got {cfg.critic_members!r}")
     _require(cfg.device_strategy in ("seeds", "data"),
              f"device_strategy must be 'seeds' or 'data', got {cfg.device_strategy!r}")
     _require(bool(cfg.compile_cache), "compile_cache must be on, off or a folder, got ''")

@@ -170,6 +170,16 @@ class Parts(NamedTuple):
     all_mean: Callable  # mean over data-parallel devices (identity on one device)
 
 
+def critic_loop(cfg: Config) -> bool:
+    """Whether the critics run member by member. ``auto`` picks the loop on a CPU when the
+    critics have LayerNorm: XLA:CPU reduces the vmapped ``[N, B, F]`` activations over their
+    middle axis (LayerNorm's scale and bias gradients) far slower than N ``[B, F]`` arrays over
+    their first; without LayerNorm, and on accelerators, the batched form is as fast or faster."""
+    if cfg.critic_members == "auto":
+        return cfg.critic_layer_norm and jax.default_backend() == "cpu"
+    return cfg.critic_members == "loop"
+
+
 def make_learner(cfg: Config, obs_size: int, action_size: int, axis_name: str | None = None) -> Learner:
     """``init`` and ``update`` for one learner of a validated Config (``algo``, N, widths,
     step sizes, κ settings); ``update`` works under jit and vmap. ``axis_name``: the
@@ -178,7 +188,8 @@ def make_learner(cfg: Config, obs_size: int, action_size: int, axis_name: str | 
     gradients is the gradient on the whole minibatch), and replicated parameters stay identical."""
     parts = Parts(
         cfg=cfg, actor=Actor(action_size, tuple(cfg.hidden_sizes)),
-        critic=EnsembleCritic(cfg.ensemble_size, tuple(cfg.hidden_sizes), cfg.critic_layer_norm),
+        critic=EnsembleCritic(cfg.ensemble_size, tuple(cfg.hidden_sizes), cfg.critic_layer_norm,
+                              loop=critic_loop(cfg)),
         tx={"actor": optax.adam(cfg.actor_lr), "critic": optax.adam(cfg.critic_lr),
             "alpha": optax.adam(cfg.alpha_lr), "kappa": optax.adam(cfg.kappa_lr)},
         entropy_target=-float(action_size) if cfg.target_entropy is None else cfg.target_entropy,

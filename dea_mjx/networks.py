@@ -59,14 +59,27 @@ class Critic(nn.Module):
 
 
 class EnsembleCritic(nn.Module):
-    """N critics as one module via ``nn.vmap``: each member gets its own init; output ``[N, B]``."""
+    """N critics as one module via ``nn.vmap``: each member gets its own init; output ``[N, B]``.
+
+    The parameters are always stacked on a leading member axis. ``loop`` applies them member
+    by member (N matmuls per layer) instead of as one batched matmul: the same function, up
+    to float rounding in the reductions. On a CPU with LayerNorm the loop is the faster one (a
+    critic's fwd+bwd, batch 512: ~12% at N = 2, ~1.5x at N = 10; without LayerNorm no faster);
+    on a GPU the batched form launches one kernel per layer for all members.
+    """
 
     ensemble_size: int
     hidden: Sequence[int] = (256, 256)
     layer_norm: bool = False
+    loop: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        if self.loop and not self.is_initializing():
+            stacked = self.variables["params"]["members"]
+            member = Critic(self.hidden, self.layer_norm)
+            return jnp.stack([member.apply({"params": jax.tree.map(lambda w: w[i], stacked)}, obs, action)
+                              for i in range(self.ensemble_size)])
         members = nn.vmap(
             Critic,
             variable_axes={"params": 0},

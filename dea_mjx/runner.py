@@ -22,6 +22,7 @@ from dea_mjx import parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
 from dea_mjx.config import Config, ConfigError
 from dea_mjx.drivers import DRIVERS
+from dea_mjx.learner import critic_loop
 from dea_mjx.logger import MetricsLogger, truncate_metrics
 from dea_mjx.programs import Programs, enable_cache, fingerprint
 
@@ -55,7 +56,8 @@ def write_config(cfg: Config, out: Path, backend: str, spread: parallel.Spread) 
     resolved = resolved_config(cfg, backend)
     resolved["derived"] = {"replay_ratio": cfg.replay_ratio, "vector_steps": cfg.vector_steps,
                            "total_updates": total_updates(cfg, backend),
-                           "platform": jax.default_backend(), **spread.describe()}
+                           "platform": jax.default_backend(),
+                           "critic_members": "loop" if critic_loop(cfg) else "vmap", **spread.describe()}
     reliability.write_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(resolved)))
 
 

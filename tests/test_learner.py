@@ -8,7 +8,7 @@ from conftest import random_batch
 
 from dea_mjx import aggregation as agg
 from dea_mjx.config import Config
-from dea_mjx.learner import kappa_bar_loss, kappa_loss, make_learner
+from dea_mjx.learner import critic_loop, kappa_bar_loss, kappa_loss, make_learner
 
 GAMMA = 0.99
 
@@ -158,6 +158,34 @@ def test_update_traces_once_and_members_differ(n, batch):
     for name in ("critic/loss", "critic/q_mean", "kappa/bar", "kappa/actor", "alpha/value",
                  "actor/entropy", "ensemble/disagreement"):
         assert np.isfinite(float(metrics[name])), name
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_looped_critics_compute_what_the_vmapped_ones_do(layer_norm, batch):
+    # critic_members changes how the members run, not what they compute: the same init (one
+    # parameter tree), and one DEA update equal up to float rounding.
+    key, runs = jax.random.PRNGKey(3), {}
+    for members in ("vmap", "loop"):
+        spec = Config(ensemble_size=3, hidden_sizes=(32, 32), critic_layer_norm=layer_norm,
+                      critic_members=members)
+        learner = make_learner(spec, 5, 2)
+        assert learner.critic.loop == (members == "loop")
+        runs[members] = (learner.init(jax.random.PRNGKey(0)),) + learner.update(learner.init(jax.random.PRNGKey(0)), batch, key)
+    (init_v, state_v, m_v), (init_l, state_l, m_l) = runs["vmap"], runs["loop"]
+    assert jax.tree.structure(init_v) == jax.tree.structure(init_l)
+    for a, b in zip(jax.tree.leaves(init_v), jax.tree.leaves(init_l)):
+        np.testing.assert_array_equal(a, b)
+    for name in ("critic/loss", "critic/target_mean", "actor/loss", "kappa/bar", "kappa/actor"):
+        np.testing.assert_allclose(m_l[name], m_v[name], rtol=1e-5, atol=1e-6, err_msg=name)
+    for a, b in zip(jax.tree.leaves(state_l.critic_params), jax.tree.leaves(state_v.critic_params)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu():
+    on_cpu = jax.default_backend() == "cpu"
+    assert critic_loop(Config(critic_layer_norm=True)) == on_cpu
+    assert not critic_loop(Config(critic_layer_norm=False))
+    assert critic_loop(Config(critic_members="loop")) and not critic_loop(Config(critic_members="vmap", critic_layer_norm=True))
 
 
 def test_policy_delay_updates_actor_every_kth_step(batch):

@@ -393,10 +393,12 @@ def main(argv=None) -> int:
                              "N = 10, UTD 20, batch 256, 1M-row replay, Hopper-v5 sizes; needs sbx-rl), "
                              "replay (the host update at N = 2, UTD 1 with a 1k- and a 1M-row replay), "
                              "compile (a short regime=massive run, cold then warm cache: start to "
-                             "first learning log, per-program compile; --seeds' first count)")
+                             "first learning log, per-program compile; --seeds' first count), "
+                             "members (the host update with the critics vmapped and looped, with and without "
+                             "LayerNorm, interleaved)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a config setting for our preset and compile rows, after the preset's (repeatable)")
+                        help="a config setting for our preset, pair and compile rows, after the preset's (repeatable)")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
@@ -450,7 +452,8 @@ def main(argv=None) -> int:
             before = bench_brax_sac(name, n, 8, 512, steps_brax, prefill, like_ours=True)
             ours = [bench_massive(name, n, max(iters // 4, 2), repeats, (
                 "regime=massive", f"algo={algo}", f"ensemble_size={ensemble}",
-                f"buffer_size={100_000 if args.quick else 1_000_000}")) for algo, ensemble in (("sac", 2), ("dea", 10))]
+                f"buffer_size={100_000 if args.quick else 1_000_000}", *args.set))
+                for algo, ensemble in (("sac", 2), ("dea", 10))]
             after = bench_brax_sac(name, n, 8, 512, steps_brax, prefill, like_ours=True)
             brax = bracketed(before, after)
             for row in ours:
@@ -491,6 +494,21 @@ def main(argv=None) -> int:
             row["over_sbx"] = row["updates_per_s_per_seed"] / rows[2]["updates_per_s_per_seed"]
         for row in rows:
             emit(row)
+    if "members" in modes:  # critic_members=vmap vs loop, the same updates, repeats interleaved
+        steps_per_call = 10 if args.quick else 50
+        shapes = [("sac", 2, 1, 256, False), ("dea", 10, 20, 256, False),  # the paper's learner
+                  ("sac", 2, 8, 512, True), ("dea", 10, 8, 512, True)]  # the massive preset's
+        combos = [(*shape, members) for shape in shapes for members in ("vmap", "loop")]
+        callers = [faithful_call(11, 3, ensemble, updates, 1, steps_per_call, batch=batch, overrides=(
+                       f"algo={algo}", f"critic_layer_norm={norm}", f"critic_members={members}"))
+                   for algo, ensemble, updates, batch, norm, members in combos]
+        timings = interleaved([call for call, _ in callers], max(repeats, 5))
+        rows = [with_rates(row | {"critic_layer_norm": norm, "critic_members": members}, first, times,
+                           updates * steps_per_call)
+                for (_, row), (first, times), (_, _, updates, _, norm, members) in zip(callers, timings, combos)]
+        for vmapped, looped in zip(rows[::2], rows[1::2]):
+            looped["loop_over_vmap"] = looped["updates_per_s_per_seed"] / vmapped["updates_per_s_per_seed"]
+        emit(*rows)
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         emit(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
     report = save()
