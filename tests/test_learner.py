@@ -170,7 +170,8 @@ def test_looped_critics_compute_what_the_vmapped_ones_do(layer_norm, batch):
                       critic_members=members)
         learner = make_learner(spec, 5, 2)
         assert learner.critic.loop == (members == "loop")
-        runs[members] = (learner.init(jax.random.PRNGKey(0)),) + learner.update(learner.init(jax.random.PRNGKey(0)), batch, key)
+        init = learner.init(jax.random.PRNGKey(0))
+        runs[members] = (init, *learner.update(init, batch, key))
     (init_v, state_v, m_v), (init_l, state_l, m_l) = runs["vmap"], runs["loop"]
     assert jax.tree.structure(init_v) == jax.tree.structure(init_l)
     for a, b in zip(jax.tree.leaves(init_v), jax.tree.leaves(init_l)):
@@ -185,7 +186,8 @@ def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu():
     on_cpu = jax.default_backend() == "cpu"
     assert critic_loop(Config(critic_layer_norm=True)) == on_cpu
     assert not critic_loop(Config(critic_layer_norm=False))
-    assert critic_loop(Config(critic_members="loop")) and not critic_loop(Config(critic_members="vmap", critic_layer_norm=True))
+    assert critic_loop(Config(critic_members="loop"))
+    assert not critic_loop(Config(critic_members="vmap", critic_layer_norm=True))
 
 
 def test_policy_delay_updates_actor_every_kth_step(batch):
