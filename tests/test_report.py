@@ -85,3 +85,13 @@ def test_kappa_signals_restores_the_run_and_splits_the_sign_by_terminal_rows(tmp
         assert 0 < share < 1  # falling hoppers: both kinds of rows are there
         assert r["kappa_signal"] == pytest.approx(share * r["sign_terminal"] + (1 - share) * r["sign_other"], abs=1e-6)
         assert r["kappa_bar_signal"] == pytest.approx(-0.99 * (1 - share) * r["sign_other"], abs=1e-6)
+
+def test_a_null_variant_key_is_labelled_by_what_it_means(report, tmp_path):
+    base = {"env": "ant", "algo": "sac", "seeds": 1}
+    write_run(tmp_path / "paper", {**base, "target_entropy": None}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": 1.0}])
+    write_run(tmp_path / "brax", {**base, "target_entropy": -4.0}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": 2.0}])
+    table = report.summarise([report.read_run(tmp_path / d) for d in ("paper", "brax")])
+    assert {r["algo"] for r in table} == {"sac (H_target=-dim(A))", "sac (H_target=-4.0)"}
+    assert "None" not in report.markdown(table, report.average_ranks(table))

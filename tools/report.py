@@ -37,6 +37,8 @@ SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "
          "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
          "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀",
          "target_entropy": "H_target"}
+# What a null setting means, for labels (no "|": labels go into markdown tables).
+NULL_MEANS = {"target_entropy": "-dim(A)"}
 
 
 def label_variants(runs: list[dict]) -> None:
@@ -51,8 +53,13 @@ def label_variants(runs: list[dict]) -> None:
     for members in groups.values():
         differ = [k for k in VARIANT_KEYS if len({str(m["cfg"].get(k)) for m in members}) > 1]
         for run in members:
-            extra = ", ".join(f"{SHORT.get(k, k)}={run['cfg'].get(k)}" for k in differ)
+            extra = ", ".join(f"{SHORT.get(k, k)}={shown(k, run['cfg'].get(k))}" for k in differ)
             run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
+
+
+def shown(key: str, value) -> str:
+    """A variant key's value as a label shows it (a null as what it means)."""
+    return NULL_MEANS.get(key, "None") if value is None else str(value)
 
 
 def per_seed(value, seeds: int) -> np.ndarray:
