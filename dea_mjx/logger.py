@@ -14,6 +14,15 @@ import numpy as np
 from dea_mjx.reliability import write_atomic
 
 
+def summary_writer_class():
+    """tensorboardX's ``SummaryWriter``, imported without the integrations it probes for."""
+    from envs.optional import without_unused_integrations
+
+    with without_unused_integrations():
+        from tensorboardX import SummaryWriter
+    return SummaryWriter
+
+
 def to_json_value(value):
     """Scalars stay scalars; a per-seed vector becomes a list; NaN becomes null."""
     arr = np.asarray(value)
@@ -37,9 +46,7 @@ class MetricsLogger:
         self._file = open(self.path, "a" if append else "w")
         self._tb = None
         try:
-            from tensorboardX import SummaryWriter
-
-            self._tb = SummaryWriter(str(Path(out_dir) / "tb"))
+            self._tb = summary_writer_class()(str(Path(out_dir) / "tb"))
         except ImportError:  # TensorBoard output is optional; metrics.jsonl is the record
             pass
         self._progress = None

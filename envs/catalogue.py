@@ -44,7 +44,10 @@ def dm_control_tasks() -> tuple[tuple[str, str], ...]:
 def playground_ports() -> dict[tuple[str, str], str]:
     """(domain, task) → Playground dm_control_suite env name."""
     try:
-        from mujoco_playground import registry
+        from envs.optional import without_unused_integrations
+
+        with without_unused_integrations():
+            from mujoco_playground import registry
     except ImportError:
         return {}
     names = set(registry.dm_control_suite.ALL_ENVS)
@@ -119,9 +122,11 @@ def _dm_control_task(name, backends, pair):
 
 
 def _playground_task(name, backends, port, pair):
-    from mujoco_playground import registry
-
+    from envs.optional import without_unused_integrations
     from envs.tasks import Task
+
+    with without_unused_integrations():
+        from mujoco_playground import registry
 
     env = registry.load(port, config_overrides={"impl": "jax"})
     cfg = registry.get_default_config(port)

@@ -131,6 +131,26 @@ def test_progress_lines_and_the_compile_heartbeat_in_a_log(tmp_path):
     assert "Traceback" not in proc.stderr and "not actively being maintained" not in proc.stderr
 
 
+def test_tensorboard_and_playground_leave_an_installed_pytorch_unimported(tmp_path):
+    # tensorboardX and Playground import PyTorch where it is installed (seconds of every start
+    # on a GPU machine that has it); a stand-in torch that leaves a mark shows if it was.
+    fake = tmp_path / "site"
+    fake.mkdir()
+    (fake / "torch.py").write_text(f"open({str(tmp_path / 'imported')!r}, 'w').close()\n")
+    code = ("import sys; from dea_mjx.logger import MetricsLogger; "
+            f"log = MetricsLogger({str(tmp_path / 'run')!r}, 10, 1, progress=False); "
+            "log.log({'env_steps': 10, 'critic/loss': 1.5}); log.close(); "
+            "from envs import get_task; from envs.mjx import load_upstream; "
+            "load_upstream(get_task('cheetah-run')); "  # a Playground task
+            "assert 'torch' not in sys.modules; import torch")  # importable again afterwards
+    (tmp_path / "run").mkdir()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join([str(fake), os.getcwd()])})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert list((tmp_path / "run" / "tb").glob("events.out.tfevents.*"))
+    assert (tmp_path / "imported").exists()  # by the test's own import after the logger's
+
+
 def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     args = merged(TINY, ["total_steps=96", f"compile_cache={tmp_path / 'cache'}"])
     first, second = tmp_path / "first", tmp_path / "second"
