@@ -55,6 +55,19 @@ def cache_dir(setting: str) -> Path | None:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "dea_mjx" / "jax"
 
 
+def cache_label(setting: str) -> str | None:
+    """Where the cache is, as a summary records it: a folder given as the setting as given;
+    the default as the variable or the home-relative folder it comes from, so that a run's
+    summary names no folder of the machine it ran on."""
+    if setting == "off":
+        return None
+    if setting != "on":
+        return setting
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return "$JAX_COMPILATION_CACHE_DIR"
+    return "$XDG_CACHE_HOME/dea_mjx/jax" if os.environ.get("XDG_CACHE_HOME") else "~/.cache/dea_mjx/jax"
+
+
 def enable_cache(setting: str) -> Path | None:
     """Points JAX's persistent cache at ``cache_dir(setting)`` (or turns it off); returns it."""
     from jax.experimental.compilation_cache import compilation_cache

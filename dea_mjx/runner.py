@@ -24,7 +24,7 @@ from dea_mjx.config import Config, ConfigError
 from dea_mjx.drivers import DRIVERS
 from dea_mjx.learner import critic_loop
 from dea_mjx.logger import MetricsLogger, truncate_metrics
-from dea_mjx.programs import Programs, enable_cache, fingerprint
+from dea_mjx.programs import Programs, cache_label, enable_cache, fingerprint
 
 
 def make_out_dir(cfg: Config) -> Path:
@@ -164,7 +164,7 @@ def train(cfg: Config) -> dict:
     save_params(out, driver.learner())
     stats = jax.devices()[0].memory_stats() or {}
     summary |= {"out_dir": str(out), "backend": backend, "device": jax.devices()[0].device_kind,
-                "compile": programs.summary() | {"cache_dir": str(cache) if cache else None},
+                "compile": programs.summary() | {"cache_dir": cache_label(cfg.compile_cache)},
                 "peak_device_bytes": stats.get("peak_bytes_in_use"),
                 "estimated_bytes": estimate["total"], **spread.describe(),
                 "replica_gap": spread.replica_gap(driver.state.learner)}

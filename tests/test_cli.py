@@ -173,6 +173,20 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     assert list(startup.values()) == sorted(startup.values())  # a timeline, in the order it ran
 
 
+def test_the_summary_names_the_cache_without_a_folder_of_the_machine(tmp_path, monkeypatch):
+    from dea_mjx.programs import cache_dir, cache_label
+
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    assert cache_dir("on") == tmp_path / "jax" and cache_label("on") == "$JAX_COMPILATION_CACHE_DIR"
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir("on") == tmp_path / "xdg" / "dea_mjx" / "jax"
+    assert cache_label("on") == "$XDG_CACHE_HOME/dea_mjx/jax"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert cache_label("on") == "~/.cache/dea_mjx/jax"
+    assert cache_label("off") is None and cache_label("some/dir") == "some/dir"  # as given
+
+
 def test_a_damaged_lowered_cache_entry_is_lowered_again(tmp_path):
     args = merged(TINY, ["total_steps=96", f"compile_cache={tmp_path / 'cache'}"])
     assert cli(*args, f"out_dir={tmp_path / 'first'}").returncode == 0
