@@ -84,3 +84,29 @@ ENTRY %main (x: f32[4]) -> f32[] {
     assert counts["entry"] == 1  # the reduce
     assert counts["largest_loop_body"] == 2
     assert counts["largest_loop_body_by_opcode"] == {"fusion": 1, "custom-call": 1}
+
+
+def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trace_from_xla_threads():
+    """Hand-written traces: on a GPU only the stream lines' kernels count (the derived "XLA Ops"
+    line repeats them; host events are not kernels); on a CPU, XLA's runtime threads' events
+    less the runtime's own calls and "end:" marks."""
+    benchmark = load_tool("benchmark")
+    meta = lambda kind, pid, tid, name: {"ph": "M", "name": kind, "pid": pid, "tid": tid,  # noqa: E731
+                                         "args": {"name": name}}
+    event = lambda pid, tid, name, dur: {"ph": "X", "pid": pid, "tid": tid, "name": name, "dur": dur}  # noqa: E731
+    gpu = [meta("process_name", 1, None, "/device:GPU:0"), meta("thread_name", 1, 7, "Stream #7(Compute)"),
+           meta("thread_name", 1, 2, "XLA Ops"), meta("process_name", 9, None, "/host:CPU"),
+           meta("thread_name", 9, 3, "python"),
+           event(1, 7, "loop_fusion", 10.0), event(1, 7, "loop_fusion", 10.0), event(1, 7, "gemm", 30.0),
+           event(1, 2, "loop_fusion", 11.0), event(9, 3, "PjitFunction(step)", 500.0)]
+    table = benchmark.kernel_table(gpu, updates=2)
+    assert table["busy_us_per_update"] == 25.0 and table["kernels_per_update"] == 1.5
+    assert table["top"][0] == {"name": "gemm", "per_update": 0.5, "us_per_update": 15.0, "share": 0.6}
+    assert table["top"][1]["name"] == "loop_fusion" and table["top"][1]["per_update"] == 1.0
+    assert table["device_lines"] == ["Stream #7(Compute)", "XLA Ops"]
+    cpu = [meta("process_name", 9, None, "/host:CPU"), meta("thread_name", 9, 3, "python"),
+           meta("thread_name", 9, 4, "tf_XLAEigen/1"),
+           event(9, 4, "ynn_fusion.1", 4.0), event(9, 4, "end: ynn_fusion", 1.0),
+           event(9, 4, "ThunkExecutor::Execute", 9.0), event(9, 3, "ynn_fusion.1", 7.0)]
+    table = benchmark.kernel_table(cpu, updates=1)
+    assert table["busy_us_per_update"] == 4.0 and [k["name"] for k in table["top"]] == ["ynn_fusion.1"]

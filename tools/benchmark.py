@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gzip
 import json
 import os
 import platform
 import re
 import statistics
 import sys
+import tempfile
 import time
 from functools import partial
 from pathlib import Path
@@ -83,11 +85,11 @@ def bench_env_only(env_name: str, envs: int, steps: int, repeats: int) -> dict:
             "chunk_s": med, "env_steps_per_s": envs * steps / med}
 
 
-def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
-                  overrides: tuple[str, ...] = ()) -> dict:
-    """Ours: the jitted mjx train chunk (collect + insert + U updates per iteration), vmapped
-    over ``seeds``; ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...)."""
-    from dea_mjx import buffer
+def massive_call(env_name: str, envs: int, iterations: int, overrides: tuple[str, ...] = ()):
+    """Ours, massive mode: (call, cfg, box). ``call`` runs the jitted mjx train chunk (collect +
+    insert + U updates per iteration) for ``iterations`` vector steps, vmapped over ``seeds``;
+    ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...); ``box["state"]``
+    is the train state it advances."""
     from dea_mjx.config import load_config
     from dea_mjx.drivers import seed_keys
     from dea_mjx.parallel import Spread
@@ -115,6 +117,15 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
         box["state"], metrics = chunk(box["state"], jnp.int32(iterations))
         return metrics["critic/loss"]
 
+    return call, cfg, box
+
+
+def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
+                  overrides: tuple[str, ...] = ()) -> dict:
+    """Ours: the massive chunk (``massive_call``) timed, compile apart."""
+    from dea_mjx import buffer
+
+    call, cfg, box = massive_call(env_name, envs, iterations, overrides)
     first, times = timed(call, repeats)
     med = statistics.median(times)
     return {"kind": cfg.algo, "mode": "massive", "env": env_name, "parallel_envs": envs,
@@ -201,6 +212,63 @@ def launches(hlo: str) -> dict:
     body = loops[0] if loops else collections.Counter()
     return {"entry": sum(per.get(entry, {}).values()), "largest_loop_body": sum(body.values()),
             "largest_loop_body_by_opcode": dict(body.most_common())}
+
+
+def read_trace(folder: Path) -> list[dict]:
+    """The events of the one profile that ``jax.profiler.trace(folder, create_perfetto_trace=True)``
+    wrote under ``folder`` (its Chrome-trace JSON: ``traceEvents``)."""
+    (path,) = Path(folder).glob("plugins/profile/*/perfetto_trace.json.gz")
+    with gzip.open(path, "rb") as fp:
+        return json.load(fp)["traceEvents"]
+
+
+def kernel_table(events: list[dict], updates: int, top: int = 12) -> dict:
+    """Per update, from a profile's events: the device's busy microseconds (the kernels'
+    durations summed), the kernels run, and the ``top`` kernels by time. On a GPU the kernels
+    are the complete ("X") events on the device process's stream lines; where there is no
+    device process (a CPU), XLA's own events on the host's runtime threads stand in for them
+    (there they run on several threads at once, so the busy time can exceed the wall time)."""
+    names = {(e["pid"], e.get("tid")): e["args"]["name"] for e in events
+             if e.get("ph") == "M" and e.get("name") in ("process_name", "thread_name")}
+    process = {pid: name for (pid, tid), name in names.items() if tid is None}
+    devices = {pid for pid, name in process.items() if name.startswith("/device:")}
+    if devices:
+        streams = {key for key, name in names.items() if key[0] in devices and name.startswith("Stream")}
+        keep = (lambda e: (e["pid"], e.get("tid")) in streams) if streams else (lambda e: e["pid"] in devices)
+    else:
+        runtime = {key for key, name in names.items() if key[1] is not None and name.startswith("tf_XLA")}
+        keep = lambda e: ((e["pid"], e.get("tid")) in runtime and "::" not in e["name"]  # noqa: E731
+                          and not e["name"].startswith("end:"))
+    total, count, details = collections.Counter(), collections.Counter(), {}
+    for e in events:
+        if e.get("ph") == "X" and keep(e):
+            total[e["name"]] += float(e.get("dur", 0.0))
+            count[e["name"]] += 1
+            # What the profiler says of a kernel (its HLO op, the JAX name stack, ...), kept
+            # from its first event: a fusion's name alone does not say which code it runs.
+            details.setdefault(e["name"], {k: str(v)[:300] for k, v in (e.get("args") or {}).items()})
+    busy = sum(total.values())
+    return {"device_lines": sorted({names[k] for k in names if k[0] in devices and k[1] is not None}),
+            "busy_us_per_update": busy / updates, "kernels_per_update": sum(count.values()) / updates,
+            "top": [{"name": name, "per_update": count[name] / updates, "us_per_update": us / updates,
+                     "share": us / busy if busy else 0.0, **({"args": details[name]} if details[name] else {})}
+                    for name, us in total.most_common(top)]}
+
+
+def profile(call, updates_per_call: int, calls: int = 2) -> dict:
+    """``call`` (compiled and run once first) ``calls`` times under the JAX profiler: the wall
+    microseconds per update beside the trace's kernel table, and the share of the wall the
+    device was busy (well under 1: launches and host syncs, not kernels, set the pace)."""
+    call()
+    with tempfile.TemporaryDirectory() as folder:
+        with jax.profiler.trace(folder, create_perfetto_trace=True):
+            start = time.perf_counter()
+            for _ in range(calls):
+                np.asarray(call())
+            wall = time.perf_counter() - start
+        table = kernel_table(read_trace(folder), calls * updates_per_call)
+    wall_us = 1e6 * wall / (calls * updates_per_call)
+    return {"wall_us_per_update": wall_us, "busy_share": table["busy_us_per_update"] / wall_us, **table}
 
 
 def with_rates(row: dict, first: float, times: list[float], updates_per_call: int) -> dict:
@@ -329,7 +397,6 @@ def bench_compile(env_name: str, envs: int, seeds: int, sets: tuple[str, ...], q
     learning log point, the run's wall time and, per compiled program, lowering and compile (or
     cache load) seconds and whether it came from the cache; the warm row adds warm / cold."""
     import subprocess
-    import tempfile
 
     warmup = 256 if quick else 8192
     total = max(4 * warmup, 64 * envs) // envs * envs  # warm-up, then a few learning log points
@@ -375,7 +442,18 @@ def markdown(results: list[dict]) -> str:
             r.get("ensemble_size", "-"), r.get("updates_per_step", "-"), r.get("seeds", 1),
             f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "-",
             f"{ups:,.0f}" if ups else "-", f"{total:,.0f}" if total else "-",
-            r["compile_s"], f"{peak / 2**20:,.0f}" if peak else "-"))
+            r.get("compile_s", r.get("compile_ahead_s", 0.0)), f"{peak / 2**20:,.0f}" if peak else "-"))
+    profiles = [r for r in results if r.get("mode") == "profile"]
+    if profiles:
+        lines += ["", "| kind | env | envs | N | U | seeds | wall µs per update | busy µs per update "
+                  "| busy share | kernels per update | costliest kernels (share of busy) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in profiles:
+            top = ", ".join(f"{k['name']} ({k['share']:.0%})" for k in r["top"][:3])
+            lines.append(f"| {r['kind']} | {r.get('env', '-')} | {r.get('parallel_envs', 1)} | "
+                         f"{r['ensemble_size']} | {r['updates_per_step']} | {r['seeds']} | "
+                         f"{r['wall_us_per_update']:,.0f} | {r['busy_us_per_update']:,.0f} | "
+                         f"{r['busy_share']:.2f} | {r['kernels_per_update']:.0f} | {top} |")
     return "\n".join(lines)
 
 
@@ -395,7 +473,9 @@ def main(argv=None) -> int:
                              "compile (a short regime=massive run, cold then warm cache: start to "
                              "first learning log, per-program compile; --seeds' first count), "
                              "members (the host update with the critics vmapped and looped, with and without "
-                             "LayerNorm, interleaved)")
+                             "LayerNorm, interleaved), profile (under the JAX profiler, per update: device busy "
+                             "time, kernels and the costliest ones; the faithful N = 10, UTD 20 update, "
+                             "and with --envs the massive preset's chunk, SAC rule and DEA)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a config setting for our preset, pair and compile rows, after the preset's (repeatable)")
@@ -511,6 +591,19 @@ def main(argv=None) -> int:
         emit(*rows)
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         emit(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
+    if "profile" in modes:  # where one update's time goes: the faithful N = 10, UTD 20 update,
+        for seeds in (1, 2) if args.quick else (1, 10):  # then the massive preset's chunk per --envs
+            call, row = faithful_call(11, 3, 10, 20, seeds, 5)
+            emit(row | {"mode": "profile", **profile(call, 20 * 5)})
+        for name in envs if args.envs else []:
+            for n in parallel:
+                for algo, ensemble in (("sac", 2), ("dea", 10)):
+                    call, cfg, _ = massive_call(name, n, 4, ("regime=massive", f"algo={algo}",
+                                                             f"ensemble_size={ensemble}", *args.set))
+                    emit({"kind": algo, "mode": "profile", "env": name, "parallel_envs": n,
+                          "ensemble_size": ensemble, "updates_per_step": cfg.updates_per_step,
+                          "batch_size": cfg.batch_size, "seeds": cfg.seeds,
+                          **profile(call, 4 * cfg.updates_per_step)})
     report = save()
     print(markdown(results))
     print(f"benchmark: {len(results)} rows in {report['total_s']:.0f} s on {device_info()['device']}")
