@@ -56,8 +56,8 @@ def cache_dir(setting: str) -> Path | None:
 
 
 def cache_label(setting: str) -> str | None:
-    """Where the cache is, as a summary records it: a folder given as the setting as given;
-    the default as the variable or the home-relative folder it comes from, so that a run's
+    """Where the cache is, as a summary records it: a folder named by the setting, as written;
+    for ``on``, the variable or the home-relative folder it resolves from, so that a run's
     summary names no folder of the machine it ran on."""
     if setting == "off":
         return None
