@@ -43,29 +43,32 @@ def _count(event: str, **_) -> None:
 jax.monitoring.register_event_listener(_count)
 
 
-def cache_dir(setting: str) -> Path | None:
-    """``off`` → None; a folder → that folder; ``on`` → ``$JAX_COMPILATION_CACHE_DIR`` when set,
-    else ``$XDG_CACHE_HOME/dea_mjx/jax`` (``~/.cache/dea_mjx/jax``)."""
+def resolve_cache(setting: str) -> tuple[Path | None, str | None]:
+    """(folder, how a summary names it) of a ``compile_cache`` setting: ``off`` → no cache; a
+    folder → that folder, named as written; ``on`` → ``$JAX_COMPILATION_CACHE_DIR`` when set,
+    else ``$XDG_CACHE_HOME/dea_mjx/jax`` (``~/.cache/dea_mjx/jax``), named by the variable or
+    the home-relative folder, so that a run's summary names no folder of its machine."""
     if setting == "off":
-        return None
+        return None, None
     if setting != "on":
-        return Path(setting).expanduser()
+        return Path(setting).expanduser(), setting
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "dea_mjx" / "jax"
+        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"]), "$JAX_COMPILATION_CACHE_DIR"
+    if os.environ.get("XDG_CACHE_HOME"):
+        base, name = Path(os.environ["XDG_CACHE_HOME"]), "$XDG_CACHE_HOME"
+    else:
+        base, name = Path.home() / ".cache", "~/.cache"
+    return base / "dea_mjx" / "jax", f"{name}/dea_mjx/jax"
+
+
+def cache_dir(setting: str) -> Path | None:
+    """The cache folder of a ``compile_cache`` setting (``resolve_cache``)."""
+    return resolve_cache(setting)[0]
 
 
 def cache_label(setting: str) -> str | None:
-    """Where the cache is, as a summary records it: a folder named by the setting, as written;
-    for ``on``, the variable or the home-relative folder it resolves from, so that a run's
-    summary names no folder of the machine it ran on."""
-    if setting == "off":
-        return None
-    if setting != "on":
-        return setting
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return "$JAX_COMPILATION_CACHE_DIR"
-    return "$XDG_CACHE_HOME/dea_mjx/jax" if os.environ.get("XDG_CACHE_HOME") else "~/.cache/dea_mjx/jax"
+    """The cache as a run's summary names it (``resolve_cache``)."""
+    return resolve_cache(setting)[1]
 
 
 def enable_cache(setting: str) -> Path | None:

@@ -44,10 +44,9 @@ def dm_control_tasks() -> tuple[tuple[str, str], ...]:
 def playground_ports() -> dict[tuple[str, str], str]:
     """(domain, task) → Playground dm_control_suite env name."""
     try:
-        from envs.optional import without_unused_integrations
+        from envs.optional import playground_registry
 
-        with without_unused_integrations():
-            from mujoco_playground import registry
+        registry = playground_registry()
     except ImportError:
         return {}
     names = set(registry.dm_control_suite.ALL_ENVS)
@@ -122,12 +121,10 @@ def _dm_control_task(name, backends, pair):
 
 
 def _playground_task(name, backends, port, pair):
-    from envs.optional import without_unused_integrations
+    from envs.optional import playground_registry
     from envs.tasks import Task
 
-    with without_unused_integrations():
-        from mujoco_playground import registry
-
+    registry = playground_registry()
     env = registry.load(port, config_overrides={"impl": "jax"})
     cfg = registry.get_default_config(port)
     return Task(name, backends, int(env.observation_size), int(env.action_size),

@@ -49,11 +49,9 @@ def load_upstream(task: Task):
 
         return brax_envs.get_environment(task.brax_name, backend="mjx")
     if task.playground_name is not None:
-        from envs.optional import without_unused_integrations
+        from envs.optional import playground_registry
 
-        with without_unused_integrations():
-            from mujoco_playground import registry
-
+        registry = playground_registry()
         # Playground defaults to the Warp implementation on GPU; we run its pure-JAX one.
         return registry.load(task.playground_name, config_overrides={"impl": "jax"})
     raise ValueError(f"env {task.name!r} has no mjx implementation")

@@ -27,3 +27,10 @@ def without_unused_integrations():
         for name in hidden:
             if sys.modules.get(name, False) is None:
                 del sys.modules[name]
+
+
+def playground_registry():
+    """MuJoCo Playground's task registry, imported without the integrations of ``UNUSED``."""
+    with without_unused_integrations():
+        from mujoco_playground import registry
+    return registry

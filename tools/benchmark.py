@@ -86,10 +86,10 @@ def bench_env_only(env_name: str, envs: int, steps: int, repeats: int) -> dict:
 
 
 def massive_call(env_name: str, envs: int, iterations: int, overrides: tuple[str, ...] = ()):
-    """Ours, massive mode: (call, cfg, box). ``call`` runs the jitted mjx train chunk (collect +
+    """Ours, massive mode: (call, row, box). ``call`` runs the jitted mjx train chunk (collect +
     insert + U updates per iteration) for ``iterations`` vector steps, vmapped over ``seeds``;
-    ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...); ``box["state"]``
-    is the train state it advances."""
+    ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...); ``row``
+    describes it; ``box["state"]`` is the train state it advances."""
     from dea_mjx.config import load_config
     from dea_mjx.drivers import seed_keys
     from dea_mjx.parallel import Spread
@@ -117,7 +117,10 @@ def massive_call(env_name: str, envs: int, iterations: int, overrides: tuple[str
         box["state"], metrics = chunk(box["state"], jnp.int32(iterations))
         return metrics["critic/loss"]
 
-    return call, cfg, box
+    row = {"kind": cfg.algo, "mode": "massive", "env": env_name, "parallel_envs": envs,
+           "ensemble_size": cfg.ensemble_size, "updates_per_step": cfg.updates_per_step,
+           "batch_size": cfg.batch_size, "seeds": cfg.seeds, "overrides": list(overrides)}
+    return call, row, box
 
 
 def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
@@ -125,16 +128,13 @@ def bench_massive(env_name: str, envs: int, iterations: int, repeats: int,
     """Ours: the massive chunk (``massive_call``) timed, compile apart."""
     from dea_mjx import buffer
 
-    call, cfg, box = massive_call(env_name, envs, iterations, overrides)
+    call, row, box = massive_call(env_name, envs, iterations, overrides)
     first, times = timed(call, repeats)
     med = statistics.median(times)
-    return {"kind": cfg.algo, "mode": "massive", "env": env_name, "parallel_envs": envs,
-            "ensemble_size": cfg.ensemble_size, "updates_per_step": cfg.updates_per_step,
-            "batch_size": cfg.batch_size, "seeds": cfg.seeds, "overrides": list(overrides),
-            "compile_s": first - med, "chunk_s": med,
+    updates = row["updates_per_step"] * iterations / med  # per seed
+    return {**row, "compile_s": first - med, "chunk_s": med,
             "env_steps_per_s": envs * iterations / med,  # per seed
-            "updates_per_s": cfg.updates_per_step * iterations / med,  # per seed
-            "updates_per_s_total": cfg.seeds * cfg.updates_per_step * iterations / med,
+            "updates_per_s": updates, "updates_per_s_total": row["seeds"] * updates,
             "replay_bytes": buffer.nbytes(jax.tree.map(lambda x: x[0], box["state"].replay)),
             "peak_device_bytes": peak_bytes()}
 
@@ -598,12 +598,9 @@ def main(argv=None) -> int:
         for name in envs if args.envs else []:
             for n in parallel:
                 for algo, ensemble in (("sac", 2), ("dea", 10)):
-                    call, cfg, _ = massive_call(name, n, 4, ("regime=massive", f"algo={algo}",
+                    call, row, _ = massive_call(name, n, 4, ("regime=massive", f"algo={algo}",
                                                              f"ensemble_size={ensemble}", *args.set))
-                    emit({"kind": algo, "mode": "profile", "env": name, "parallel_envs": n,
-                          "ensemble_size": ensemble, "updates_per_step": cfg.updates_per_step,
-                          "batch_size": cfg.batch_size, "seeds": cfg.seeds,
-                          **profile(call, 4 * cfg.updates_per_step)})
+                    emit(row | {"mode": "profile", **profile(call, 4 * row["updates_per_step"])})
     report = save()
     print(markdown(results))
     print(f"benchmark: {len(results)} rows in {report['total_s']:.0f} s on {device_info()['device']}")
