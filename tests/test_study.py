@@ -38,3 +38,42 @@ def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
     names = tarfile.open(tar).getnames()
     assert "results/cartpole-balance/dea/metrics.jsonl" in names
     assert "results/cartpole-balance/sac.partial/cell.json" in names
+
+
+FAKE_PEER = """
+import json, os, sys, time
+from pathlib import Path
+out, seeds, steps = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+for i in range(seeds):  # as tools/brax_peer.py: seeds in turn, a finished one skipped
+    seed = out / f"seed_{i}"
+    if (seed / "summary.json").exists():
+        continue
+    time.sleep(3)
+    seed.mkdir(parents=True)
+    (seed / "metrics.jsonl").write_text(json.dumps({"env_steps": steps, "eval/return": 1.0}) + "\\n")
+    (seed / "summary.json").write_text(json.dumps({"seed": i, "pid": os.getpid()}) + "\\n")
+"""
+
+
+def test_a_cut_peer_cell_keeps_its_finished_seeds_and_trains_only_the_rest(tmp_path, monkeypatch):
+    study = load_tool("study")
+    monkeypatch.setattr(study, "command", lambda cell, run_dir: [
+        study.sys.executable, "-c", FAKE_PEER, str(run_dir), str(cell["seeds"]), str(cell["steps"])])
+    spec = tmp_path / "peer.yaml"
+    spec.write_text(json.dumps({"name": "peer", "cells": [
+        {"task": "cartpole-balance", "algo": "brax-sac", "seeds": 2, "steps": 100, "cost_s": 2}]}))
+    out = tmp_path / "results"
+    cell = study.load_study(str(spec))[1][0]
+    assert study.main([str(spec), "--next", "--budget", "4.5", "--out", str(out)]) == 0
+    assert study.state(out, cell) == "partial"  # seed 0 finished, seed 1 cut
+    partial = out / "cartpole-balance/brax-sac.partial"
+    first = (partial / "seed_0/summary.json").read_text()
+    assert not (partial / "seed_1/summary.json").exists()
+    assert study.needs(out, cell) < study.estimate(out, cell)  # one seed's share is enough
+    assert study.main([str(spec), "--next", "--budget", "30", "--out", str(out)]) == 0
+    assert study.state(out, cell) == "done" and not partial.exists()
+    done = out / "cartpole-balance/brax-sac"
+    assert (done / "seed_0/summary.json").read_text() == first  # carried, not retrained
+    record = json.loads((done / "cell.json").read_text())
+    assert len(record["calls"]) == 2 and record["fraction"] == 1.0
+    assert record["wall_s"] == pytest.approx(sum(c["wall_s"] for c in record["calls"]), abs=0.2)

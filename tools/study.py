@@ -12,7 +12,9 @@ cell's seconds; the last attempt's wall time replaces it). A cell runs into
 ``<out>/<task>/<name>.running`` under a deadline; when it finishes it becomes
 ``<out>/<task>/<name>/`` with a ``cell.json`` (command, card, wall time), when it is cut short
 it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as a result)
-and is redone by the next call. ``--tar FILE`` packs the study's cells into FILE after every
+and is redone by the next call. The peer's seeds run one after another and each is a whole
+run, so a cut peer cell keeps the seeds it finished and the next call trains only the rest
+(its ``cell.json`` then lists every call). ``--tar FILE`` packs the study's cells into FILE after every
 cell, so a call that is cut still hands back what it finished.
 """
 
@@ -62,14 +64,37 @@ def state(out: Path, cell: dict) -> str:
 
 
 def estimate(out: Path, cell: dict) -> float:
-    """Seconds the cell needs: the last attempt's (a cut one scaled up by the share it did),
-    else the study's own estimate."""
+    """Seconds the whole cell needs: the last attempt's (a cut one scaled up by the share it
+    did), else the study's own estimate."""
     for suffix in ("", ".partial"):
         path = cell_dir(out, cell, suffix) / "cell.json"
         if path.exists():
             last = json.loads(path.read_text())
             return last["wall_s"] / max(last.get("fraction", 1.0), 0.05)
     return float(cell.get("cost_s", 0))
+
+
+def needs(out: Path, cell: dict) -> float:
+    """Seconds a call must have for the cell to be worth starting: all of it, except for the
+    peer, whose seeds run one after another and each finished one is kept (``carry_seeds``):
+    one seed's share then makes progress."""
+    if cell["algo"] != "brax-sac":
+        return estimate(out, cell)
+    return estimate(out, cell) / int(cell["seeds"])
+
+
+def carry_seeds(out: Path, cell: dict, running: Path) -> list[dict]:
+    """The peer's seeds that a cut attempt finished, copied into the new attempt (the peer
+    skips a seed with a summary): each is a whole run of its own, so nothing partial is mixed
+    in. Returns the earlier attempts' records."""
+    partial = cell_dir(out, cell, ".partial")
+    if cell["algo"] != "brax-sac" or not (partial / "cell.json").exists():
+        return []
+    for seed in sorted(partial.glob("seed_*")):
+        if (seed / "summary.json").exists():
+            shutil.copytree(seed, running / seed.name)
+    last = json.loads((partial / "cell.json").read_text())
+    return last.get("calls", [{k: last[k] for k in ("card", "wall_s", "exit_code", "date")}])
 
 
 def command(cell: dict, run_dir: Path) -> list[str]:
@@ -116,6 +141,7 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     running = cell_dir(out, cell, ".running")
     shutil.rmtree(running, ignore_errors=True)
     running.mkdir(parents=True)
+    earlier = carry_seeds(out, cell, running)
     cmd = command(cell, running)
     print(f"study: {cell['task']}/{cell['name']} ({deadline - time.time():.0f} s left): {' '.join(cmd[1:])}",
           flush=True)
@@ -129,10 +155,12 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     wall = time.time() - start
     finished = code == 0 and (running / "summary.json").exists() or (
         cell["algo"] == "brax-sac" and code == 0)
-    record = {"cell": cell, "command": " ".join(cmd[1:]).replace(str(running), "<cell>"),
-              "card": card(), "wall_s": round(wall, 1), "exit_code": code,
+    this = {"card": card(), "wall_s": round(wall, 1), "exit_code": code, "date": time.strftime("%Y-%m-%d")}
+    record = {"cell": cell, "command": " ".join(cmd[1:]).replace(str(running), "<cell>"), **this,
               "fraction": 1.0 if finished else reached(running, cell),
-              "state": "done" if finished else "partial", "date": time.strftime("%Y-%m-%d")}
+              "state": "done" if finished else "partial"}
+    if earlier:  # a peer cell over several calls: its wall time is theirs together
+        record |= {"calls": [*earlier, this], "wall_s": round(sum(c["wall_s"] for c in [*earlier, this]), 1)}
     (running / "cell.json").write_text(json.dumps(record, indent=1) + "\n")
     if finished:  # the record is config, metrics, summary: heavy outputs go
         for heavy in ("checkpoints", "tb"):
@@ -199,8 +227,8 @@ def main(argv=None) -> int:
         if state(out, cell) == "done":
             continue
         left = deadline - time.time()
-        if estimate(out, cell) > left:
-            print(f"study: skip {cell['task']}/{cell['name']}: needs ~{estimate(out, cell):.0f} s, "
+        if needs(out, cell) > left:
+            print(f"study: skip {cell['task']}/{cell['name']}: needs ~{needs(out, cell):.0f} s, "
                   f"{left:.0f} s left", flush=True)
             continue
         run_cell(out, cell, deadline)
