@@ -146,8 +146,17 @@ def _parse_overrides(args: list[str]) -> dict:
             raise ConfigError(f"unknown key {name!r}{extra}")
         if name in out:
             raise ConfigError(f"key {name!r} given twice ({name}={out[name]} and {arg}); give it once")
-        out[name] = OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"] if value != "" else ""
+        out[name] = _parse_value(name, value)
     return out
+
+
+def _parse_value(name: str, value: str):
+    """A command-line value as YAML reads it (numbers, lists, booleans, null), except for a
+    text key, which keeps the text as written: YAML 1.1 reads ``off`` and ``on`` as booleans,
+    and ``compile_cache=off`` must not become a folder named ``False``."""
+    if value == "" or _field_type(name) is str:
+        return value
+    return OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"]
 
 
 def _load_preset(kind: str, name: str, choices: tuple[str, ...]) -> dict:

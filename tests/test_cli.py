@@ -159,6 +159,7 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     cold = json.loads((first / "summary.json").read_text())["compile"]
     warm = json.loads((second / "summary.json").read_text())["compile"]
     assert set(cold["programs"]) == {"init", "chunk", "evaluate"}  # warm-up shares the chunk
+    assert cold["programs"]["evaluate"]["background"] and "background" not in cold["programs"]["chunk"]
     assert cold["cache_hits"] == 0 and warm["cache_hits"] == warm["compiled"] == 3
     assert cold["lowered_from_cache"] == 0 and warm["lowered_from_cache"] == 3  # nothing traced
     cold_rows, warm_rows = (read_metrics(d / "metrics.jsonl") for d in (first, second))
@@ -185,6 +186,14 @@ def test_the_summary_names_the_cache_without_a_folder_of_the_machine(tmp_path, m
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert cache_label("on") == "~/.cache/dea_mjx/jax"
     assert cache_label("off") is None and cache_label("some/dir") == "some/dir"  # as given
+
+
+def test_text_keys_keep_what_the_command_line_wrote():
+    # YAML 1.1 reads off/on as booleans: compile_cache=off once made a cache folder named False.
+    assert load_config(["compile_cache=off"]).compile_cache == "off"
+    assert load_config(["compile_cache=on"]).compile_cache == "on"
+    assert load_config(["out_dir=2024"]).out_dir == "2024"
+    assert load_config(["kappa_bar_init=-0.5", "progress=false"]).progress is False  # typed keys still typed
 
 
 def test_a_damaged_lowered_cache_entry_is_lowered_again(tmp_path):
