@@ -44,6 +44,13 @@ def task_lengths(cfg: Config) -> dict:
     return dict(episode_length=cfg.episode_length or None, action_repeat=cfg.action_repeat or None)
 
 
+def abstract(tree):
+    """Shapes, dtypes and placement of ``tree``'s arrays: what a program is compiled for, without
+    the buffers (which a donating call may delete meanwhile)."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding,
+                                                       weak_type=x.weak_type), tree)
+
+
 def warmup_only(metrics: dict) -> dict:
     """A warm-up chunk's learner metrics are placeholders (no update ran): drop them."""
     return {k: v for k, v in metrics.items() if k in TRAIN_KEYS}
@@ -75,12 +82,15 @@ class MjxDriver:
         keys = spread.init_keys(seed_keys(cfg))
         # Init traces the MJX reset: a lowered program from the cache skips that (seconds on a GPU).
         self.state = programs.compile_flat("init", spread.per_seed(trainer.init), keys)(keys)
-        self._chunk = programs.lazy_flat("chunk", spread.per_seed(trainer.chunk, shared=2), donate_state=True)
+        self._chunk = programs.compile_flat("chunk", spread.per_seed(trainer.chunk, shared=2), self.state,
+                                            jnp.int32(1), jnp.bool_(False), donate_state=True)
         if spread.data:  # the parameters are replicated: evaluate device 0's copy
             self._evaluate = programs.lazy("evaluate", jax.jit(parallel.map_seeds(
                 trainer.evaluate, spread.local_seeds, seeded=2)))
-        else:
-            self._evaluate = programs.lazy_flat("evaluate", spread.per_seed(trainer.evaluate, seeded=2))
+        else:  # traced and compiled on a worker thread while the first chunks train
+            self._evaluate = programs.in_background(
+                "evaluate", spread.per_seed(trainer.evaluate, seeded=2), abstract(self.state),
+                spread.place_seeds(eval_key(cfg, 0)))
 
     def advance(self, first: int, n: int, learning: bool) -> dict:
         self.state, metrics = self._chunk(self.state, jnp.int32(n), jnp.bool_(learning))

@@ -20,7 +20,9 @@ import hashlib
 import json
 import os
 import pickle
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable
@@ -30,14 +32,21 @@ import jax
 from dea_mjx.config import ConfigError
 from dea_mjx.reliability import write_atomic
 
-_EVENTS = {"hits": 0, "misses": 0}
+_EVENTS = threading.local()  # per thread: programs compile on several at once (``background``)
+
+
+def _events() -> dict:
+    if not hasattr(_EVENTS, "counts"):
+        _EVENTS.counts = {"hits": 0, "misses": 0}
+    return _EVENTS.counts
 
 
 def _count(event: str, **_) -> None:
+    # JAX reports a cache lookup in the thread that compiles, so each thread counts its own.
     if event == "/jax/compilation_cache/cache_hits":
-        _EVENTS["hits"] += 1
+        _events()["hits"] += 1
     elif event == "/jax/compilation_cache/cache_misses":
-        _EVENTS["misses"] += 1
+        _events()["misses"] += 1
 
 
 jax.monitoring.register_event_listener(_count)
@@ -186,24 +195,48 @@ class Programs:
         self._on_compile = on_compile or (lambda name: None)
         self._lowered = lowered if fingerprint and _can_serialize() else None
         self._fingerprint = fingerprint
+        self._pool: ThreadPoolExecutor | None = None  # for programs compiled in the background
+        self._pending: list = []
 
-    def compile(self, name: str, jitted, *args) -> Any:
-        self._on_compile(name)
+    def compile(self, name: str, jitted, *args, quiet: bool = False) -> Any:
+        if not quiet:
+            self._on_compile(name)
         start = time.perf_counter()
-        return self._finish(name, start, jitted.lower(*args))
+        lowered = jitted.lower(*args)
+        return self._finish(name, start, time.perf_counter(), lowered)
 
-    def _finish(self, name: str, start: float, lowered, **extra) -> Any:
-        """XLA-compiles ``lowered`` (lowering began at ``start``) and records the program."""
-        lowered_at = time.perf_counter()
-        hits, misses = _EVENTS["hits"], _EVENTS["misses"]
-        compiled = lowered.compile()
+    def _finish(self, name: str, start: float, lowered_at: float, lowered, **extra) -> Any:
+        """XLA-compiles ``lowered`` (lowered from ``start`` to ``lowered_at``) and records it."""
         began = time.time() - (time.perf_counter() - start)
+        compile_start = time.perf_counter()
+        counts, on_worker = _events(), threading.current_thread() is not threading.main_thread()
+        hits, misses = counts["hits"], counts["misses"]
+        compiled = lowered.compile()
         self.records[name] = {**({"at_s": round(began - self._started, 3)} if self._started else {}),
                               "lower_s": round(lowered_at - start, 3),
-                              "compile_s": round(time.perf_counter() - lowered_at, 3),
-                              "cache_hit": _EVENTS["hits"] > hits and _EVENTS["misses"] == misses,
-                              **extra}
+                              "compile_s": round(time.perf_counter() - compile_start, 3),
+                              "cache_hit": counts["hits"] > hits and counts["misses"] == misses,
+                              **({"background": True} if on_worker else {}), **extra}
         return compiled
+
+    def in_background(self, name: str, fn: Callable, *args, **kw) -> Callable:
+        """``compile_flat`` on a worker thread, tracing included, while the caller goes on (a
+        run that trains on an accelerator leaves the host idle meanwhile); ``args`` may be
+        ``jax.ShapeDtypeStruct`` s. The first call waits for the program, and its record says
+        how long (``waited_s``)."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="compile")
+        future = self._pool.submit(self.compile_flat, name, fn, *args, quiet=True, **kw)
+        self._pending.append(future)
+
+        def call(*call_args):
+            if not future.done():
+                waited = time.perf_counter()
+                future.result()
+                self.records[name]["waited_s"] = round(time.perf_counter() - waited, 3)
+            return future.result()(*call_args)
+
+        return call
 
     def lazy(self, name: str, jitted) -> Callable:
         """A function that compiles ``jitted`` for its first arguments, then calls the result."""
@@ -213,14 +246,17 @@ class Programs:
         """``compile_flat`` at the first call, for its arguments."""
         return _deferred(lambda *args: self.compile_flat(name, fn, *args, **kw))
 
-    def compile_flat(self, name: str, fn: Callable, *args, donate_state: bool = False) -> Callable:
+    def compile_flat(self, name: str, fn: Callable, *args, donate_state: bool = False,
+                     quiet: bool = False) -> Callable:
         """Like ``compile(name, jax.jit(fn), *args)`` on one device, the lowered program kept in
         (and read from) the ``lowered`` cache. Exported programs keep only built-in pytrees, so
         the program works on flat leaves and the output's structure is kept beside it (a
         pickled treedef: with it a hit traces nothing, not even to learn what ``fn`` returns).
-        ``donate_state`` donates the first argument's buffers."""
+        ``donate_state`` donates the first argument's buffers; ``quiet`` skips ``on_compile``
+        (a program compiled in the background is not what the run is doing)."""
         if self._lowered is None or jax.device_count() > 1:
-            return self.compile(name, jax.jit(fn, donate_argnums=0 if donate_state else ()), *args)
+            return self.compile(name, jax.jit(fn, donate_argnums=0 if donate_state else ()), *args,
+                                quiet=quiet)
         from jax import export
 
         leaves, in_tree = jax.tree.flatten(args)
@@ -231,7 +267,8 @@ class Programs:
             return out_leaves
 
         donate = tuple(range(jax.tree.structure(args[0]).num_leaves)) if donate_state else ()
-        self._on_compile(name)
+        if not quiet:
+            self._on_compile(name)
         start = time.perf_counter()
         path = self._lowered / f"{name}-{self._key(name, args)}.bin"
         tree_path = path.with_suffix(".tree")
@@ -245,7 +282,7 @@ class Programs:
             _store(tree_path, _pickled(out_tree))
             _store(path, exported.serialize())
         lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
-        compiled = self._finish(name, start, lowered, lowered_from_cache=from_cache)
+        compiled = self._finish(name, start, time.perf_counter(), lowered, lowered_from_cache=from_cache)
         return lambda *call_args: jax.tree.unflatten(out_tree, compiled(*jax.tree.leaves(call_args)))
 
     def _key(self, name: str, args) -> str:
@@ -257,6 +294,8 @@ class Programs:
         return hashlib.sha256(data.encode()).hexdigest()[:32]
 
     def summary(self) -> dict:
+        for future in self._pending:  # a program still compiling in the background: its record
+            future.result()
         total = sum(r["lower_s"] + r["compile_s"] for r in self.records.values())
         return {"programs": self.records, "seconds": round(total, 3),
                 "cache_hits": sum(r["cache_hit"] for r in self.records.values()),

@@ -153,7 +153,7 @@ def train(cfg: Config) -> dict:
         with reliability.SignalStop() as stop:
             startup["driver_start_s"] = time.time() - started
             driver = DRIVERS[backend](cfg, spread, programs)
-            startup["driver_ready_s"] = time.time() - started  # envs built, init compiled and run
+            startup["driver_ready_s"] = time.time() - started  # envs built, init run, chunk compiled
             if meta:
                 driver.restore(ckpt, ckpt.latest())
             summary = _loop(cfg, driver, logger, ckpt, stop, meta, out, started)
