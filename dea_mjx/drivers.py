@@ -84,13 +84,15 @@ class MjxDriver:
         self.state = programs.compile_flat("init", spread.per_seed(trainer.init), keys)(keys)
         self._chunk = programs.compile_flat("chunk", spread.per_seed(trainer.chunk, shared=2), self.state,
                                             jnp.int32(1), jnp.bool_(False), donate_state=True)
+        evaluate = spread.per_seed(trainer.evaluate, seeded=2)
         if spread.data:  # the parameters are replicated: evaluate device 0's copy
             self._evaluate = programs.lazy("evaluate", jax.jit(parallel.map_seeds(
                 trainer.evaluate, spread.local_seeds, seeded=2)))
-        else:  # traced and compiled on a worker thread while the first chunks train
-            self._evaluate = programs.in_background(
-                "evaluate", spread.per_seed(trainer.evaluate, seeded=2), abstract(self.state),
-                spread.place_seeds(eval_key(cfg, 0)))
+        elif jax.default_backend() == "cpu":  # the cores that would compile it also train
+            self._evaluate = programs.lazy_flat("evaluate", evaluate)
+        else:  # traced and compiled on the idle host while the first chunks train on the device
+            self._evaluate = programs.in_background("evaluate", evaluate, abstract(self.state),
+                                                    spread.place_seeds(eval_key(cfg, 0)))
 
     def advance(self, first: int, n: int, learning: bool) -> dict:
         self.state, metrics = self._chunk(self.state, jnp.int32(n), jnp.bool_(learning))

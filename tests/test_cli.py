@@ -159,7 +159,6 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     cold = json.loads((first / "summary.json").read_text())["compile"]
     warm = json.loads((second / "summary.json").read_text())["compile"]
     assert set(cold["programs"]) == {"init", "chunk", "evaluate"}  # warm-up shares the chunk
-    assert cold["programs"]["evaluate"]["background"] and "background" not in cold["programs"]["chunk"]
     assert cold["cache_hits"] == 0 and warm["cache_hits"] == warm["compiled"] == 3
     assert cold["lowered_from_cache"] == 0 and warm["lowered_from_cache"] == 3  # nothing traced
     cold_rows, warm_rows = (read_metrics(d / "metrics.jsonl") for d in (first, second))

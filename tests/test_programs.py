@@ -1,0 +1,24 @@
+"""dea_mjx/programs.py: programs compiled ahead of time, in the background too, with their
+cache hits seen per thread."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dea_mjx.programs import Programs, enable_cache
+
+
+def test_a_program_compiled_in_the_background_computes_the_same_and_sees_its_cache_hit(tmp_path):
+    enable_cache(str(tmp_path / "cache"))
+    fn = lambda state, x: {"y": state["w"] @ x + 1.0}  # noqa: E731
+    state = {"w": jnp.arange(6.0).reshape(2, 3)}
+    shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), state)
+    x = jnp.ones(3)
+    for run in ("cold", "warm"):  # the warm one reads what the cold one stored
+        programs = Programs(lowered=tmp_path / "cache" / "lowered", fingerprint="test")
+        program = programs.in_background("evaluate", fn, shapes, x)  # shapes: no buffers needed
+        np.testing.assert_allclose(program(state, x)["y"], [4.0, 13.0])
+        record = programs.summary()["programs"]["evaluate"]
+        assert record["background"] and "compile_s" in record
+        assert record["cache_hit"] == (run == "warm") and record["lowered_from_cache"] == (run == "warm")
+    enable_cache("on")
