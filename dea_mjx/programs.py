@@ -295,7 +295,7 @@ class Programs:
 
     def summary(self) -> dict:
         for future in self._pending:  # a program still compiling in the background: its record
-            future.result()
+            future.exception()  # waits; a failed compile is the caller's error, not the summary's
         total = sum(r["lower_s"] + r["compile_s"] for r in self.records.values())
         return {"programs": self.records, "seconds": round(total, 3),
                 "cache_hits": sum(r["cache_hit"] for r in self.records.values()),

@@ -4,6 +4,7 @@ cache hits seen per thread."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from dea_mjx.programs import Programs, enable_cache
 
@@ -22,3 +23,14 @@ def test_a_program_compiled_in_the_background_computes_the_same_and_sees_its_cac
         assert record["background"] and "compile_s" in record
         assert record["cache_hit"] == (run == "warm") and record["lowered_from_cache"] == (run == "warm")
     enable_cache("on")
+
+
+def test_a_background_compile_that_fails_fails_its_call_not_the_summary():
+    def broken(x):
+        raise ValueError("no such program")
+
+    programs = Programs()
+    program = programs.in_background("evaluate", broken, jnp.ones(3))
+    assert "evaluate" not in programs.summary()["programs"]  # written after the run, still
+    with pytest.raises(ValueError, match="no such program"):
+        program(jnp.ones(3))

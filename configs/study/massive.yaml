@@ -23,4 +23,6 @@ cells:
   - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
      extra: [parallel_envs=128]}
   # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3).
-  - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 540}
+  # Its seeds run one after another (~170 s per 1M steps on an H100, compilation included)
+  # and each finished seed is kept, so the cell may take several calls.
+  - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
