@@ -104,6 +104,17 @@ def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trac
     assert table["top"][0] == {"name": "gemm", "per_update": 0.5, "us_per_update": 15.0, "share": 0.6}
     assert table["top"][1]["name"] == "loop_fusion" and table["top"][1]["per_update"] == 1.0
     assert table["device_lines"] == ["Stream #7(Compute)", "XLA Ops"]
+    assert table["by_class"] == {"matmul": {"us_per_update": 15.0, "per_update": 0.5, "share": 0.6},
+                                 "elementwise": {"us_per_update": 10.0, "per_update": 1.0, "share": 0.4}}
+    kinds = {name: benchmark.kernel_class(name) for name in (
+        "gemm_fusion_dot_52", "sm90_xmma_gemm_f32f32_tf32f32_f32_tn_n", "memcpy32_post",
+        "input_reduce_fusion_12", "loop_dynamic_update_slice_fusion_8", "loop_add_fusion_3",
+        "void potrf_cta_lower_batch<float, float, 16>", "ynn_fusion.1", "cudaLaunch")}
+    assert kinds == {"gemm_fusion_dot_52": "matmul", "sm90_xmma_gemm_f32f32_tf32f32_f32_tn_n": "matmul",
+                     "memcpy32_post": "copy", "input_reduce_fusion_12": "reduction",
+                     "loop_dynamic_update_slice_fusion_8": "gather/scatter",
+                     "loop_add_fusion_3": "elementwise", "void potrf_cta_lower_batch<float, float, 16>": "solver",
+                     "ynn_fusion.1": "elementwise", "cudaLaunch": "other"}
     cpu = [meta("process_name", 9, None, "/host:CPU"), meta("thread_name", 9, 3, "python"),
            meta("thread_name", 9, 4, "tf_XLAEigen/1"),
            event(9, 4, "ynn_fusion.1", 4.0), event(9, 4, "end: ynn_fusion", 1.0),

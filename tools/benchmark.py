@@ -222,6 +222,23 @@ def read_trace(folder: Path) -> list[dict]:
         return json.load(fp)["traceEvents"]
 
 
+KERNEL_CLASSES = (  # (class, name fragments), first match wins; the rest is "other"
+    ("matmul", ("gemm", "xmma", "cublas", "cutlass", "dot")),
+    ("copy", ("memcpy", "memset", "copy")),
+    ("reduction", ("reduce",)),
+    ("gather/scatter", ("gather", "scatter", "dynamic_update_slice", "dynamic_slice")),
+    ("solver", ("potrf", "trsm", "getrf", "cholesky")),
+    ("elementwise", ("loop_", "input_", "fusion")),
+)
+
+
+def kernel_class(name: str) -> str:
+    """A kernel's kind from its name (XLA's fusion names say their root op: ``loop_add_fusion``,
+    ``input_reduce_fusion``, ``gemm_fusion_dot``; cuBLAS and cuSOLVER kernels say theirs)."""
+    low = name.lower()
+    return next((kind for kind, parts in KERNEL_CLASSES if any(p in low for p in parts)), "other")
+
+
 def kernel_table(events: list[dict], updates: int, top: int = 12) -> dict:
     """Per update, from a profile's events: the device's busy microseconds (the kernels'
     durations summed), the kernels run, and the ``top`` kernels by time. On a GPU the kernels
@@ -248,8 +265,16 @@ def kernel_table(events: list[dict], updates: int, top: int = 12) -> dict:
             # from its first event: a fusion's name alone does not say which code it runs.
             details.setdefault(e["name"], {k: str(v)[:300] for k, v in (e.get("args") or {}).items()})
     busy = sum(total.values())
+    by_class: dict = {}
+    for name, us in total.items():
+        row = by_class.setdefault(kernel_class(name), {"us_per_update": 0.0, "per_update": 0.0})
+        row["us_per_update"] += us / updates
+        row["per_update"] += count[name] / updates
+    for row in by_class.values():
+        row["share"] = row["us_per_update"] * updates / busy if busy else 0.0
     return {"device_lines": sorted({names[k] for k in names if k[0] in devices and k[1] is not None}),
             "busy_us_per_update": busy / updates, "kernels_per_update": sum(count.values()) / updates,
+            "by_class": dict(sorted(by_class.items(), key=lambda kv: -kv[1]["us_per_update"])),
             "top": [{"name": name, "per_update": count[name] / updates, "us_per_update": us / updates,
                      "share": us / busy if busy else 0.0, **({"args": details[name]} if details[name] else {})}
                     for name, us in total.most_common(top)]}
