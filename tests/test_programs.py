@@ -15,14 +15,16 @@ def test_a_program_compiled_in_the_background_computes_the_same_and_sees_its_cac
     state = {"w": jnp.arange(6.0).reshape(2, 3)}
     shapes = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), state)
     x = jnp.ones(3)
-    for run in ("cold", "warm"):  # the warm one reads what the cold one stored
-        programs = Programs(lowered=tmp_path / "cache" / "lowered", fingerprint="test")
-        program = programs.in_background("evaluate", fn, shapes, x)  # shapes: no buffers needed
-        np.testing.assert_allclose(program(state, x)["y"], [4.0, 13.0])
-        record = programs.summary()["programs"]["evaluate"]
-        assert record["background"] and "compile_s" in record
-        assert record["cache_hit"] == (run == "warm") and record["lowered_from_cache"] == (run == "warm")
-    enable_cache("on")
+    try:
+        for run in ("cold", "warm"):  # the warm one reads what the cold one stored
+            programs = Programs(lowered=tmp_path / "cache" / "lowered", fingerprint="test")
+            program = programs.in_background("evaluate", fn, shapes, x)  # shapes: no buffers needed
+            np.testing.assert_allclose(program(state, x)["y"], [4.0, 13.0])
+            record = programs.summary()["programs"]["evaluate"]
+            assert record["background"] and "compile_s" in record
+            assert record["cache_hit"] == (run == "warm") and record["lowered_from_cache"] == (run == "warm")
+    finally:
+        enable_cache("on")  # back to the test session's shared cache
 
 
 def test_a_background_compile_that_fails_fails_its_call_not_the_summary():
@@ -31,6 +33,6 @@ def test_a_background_compile_that_fails_fails_its_call_not_the_summary():
 
     programs = Programs()
     program = programs.in_background("evaluate", broken, jnp.ones(3))
-    assert "evaluate" not in programs.summary()["programs"]  # written after the run, still
+    assert "evaluate" not in programs.summary()["programs"]  # the summary comes, without it
     with pytest.raises(ValueError, match="no such program"):
         program(jnp.ones(3))
