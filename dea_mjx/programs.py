@@ -202,19 +202,18 @@ class Programs:
         if not quiet:
             self._on_compile(name)
         start = time.perf_counter()
-        lowered = jitted.lower(*args)
-        return self._finish(name, start, time.perf_counter(), lowered)
+        return self._finish(name, start, jitted.lower(*args))
 
-    def _finish(self, name: str, start: float, lowered_at: float, lowered, **extra) -> Any:
-        """XLA-compiles ``lowered`` (lowered from ``start`` to ``lowered_at``) and records it."""
-        began = time.time() - (time.perf_counter() - start)
-        compile_start = time.perf_counter()
+    def _finish(self, name: str, start: float, lowered, **extra) -> Any:
+        """XLA-compiles ``lowered`` (lowering began at ``start``) and records the program."""
+        lowered_at = time.perf_counter()
+        began = time.time() - (lowered_at - start)
         counts, on_worker = _events(), threading.current_thread() is not threading.main_thread()
         hits, misses = counts["hits"], counts["misses"]
         compiled = lowered.compile()
         self.records[name] = {**({"at_s": round(began - self._started, 3)} if self._started else {}),
                               "lower_s": round(lowered_at - start, 3),
-                              "compile_s": round(time.perf_counter() - compile_start, 3),
+                              "compile_s": round(time.perf_counter() - lowered_at, 3),
                               "cache_hit": counts["hits"] > hits and counts["misses"] == misses,
                               **({"background": True} if on_worker else {}), **extra}
         return compiled
@@ -282,7 +281,7 @@ class Programs:
             _store(tree_path, _pickled(out_tree))
             _store(path, exported.serialize())
         lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
-        compiled = self._finish(name, start, time.perf_counter(), lowered, lowered_from_cache=from_cache)
+        compiled = self._finish(name, start, lowered, lowered_from_cache=from_cache)
         return lambda *call_args: jax.tree.unflatten(out_tree, compiled(*jax.tree.leaves(call_args)))
 
     def _key(self, name: str, args) -> str:
