@@ -2,7 +2,11 @@
 a cell cut short is kept apart as partial (never read as a result) and redone next time."""
 
 import json
+import os
+import signal
 import tarfile
+import threading
+import time
 
 import pytest
 
@@ -77,3 +81,34 @@ def test_a_cut_peer_cell_keeps_its_finished_seeds_and_trains_only_the_rest(tmp_p
     record = json.loads((done / "cell.json").read_text())
     assert len(record["calls"]) == 2 and record["fraction"] == 1.0
     assert record["wall_s"] == pytest.approx(sum(c["wall_s"] for c in record["calls"]), abs=0.2)
+
+
+def test_a_sigterm_cuts_the_running_cell_keeps_it_and_packs_it(tmp_path, monkeypatch):
+    """``timeout`` and schedulers send SIGTERM before they kill: the study cuts the cell as its
+    deadline would, so the peer's finished seed reaches the tar instead of being lost."""
+    study = load_tool("study")
+    monkeypatch.setattr(study, "command", lambda cell, run_dir: [
+        study.sys.executable, "-c", FAKE_PEER, str(run_dir), str(cell["seeds"]), str(cell["steps"])])
+    spec = tmp_path / "peer.yaml"
+    spec.write_text(json.dumps({"name": "peer", "cells": [
+        {"task": "cartpole-balance", "algo": "brax-sac", "seeds": 3, "steps": 100, "cost_s": 2},
+        {"task": "cartpole-balance", "algo": "brax-sac", "name": "later", "seeds": 1, "steps": 100,
+         "cost_s": 2}]}))
+    out, tar = tmp_path / "results", tmp_path / "cells.tgz"
+    def ignore(signum, frame):  # stands in for the runner's own handling, and keeps it alive
+        pass
+
+    before = signal.signal(signal.SIGTERM, ignore)
+    try:
+        threading.Timer(4.5, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        began = time.time()
+        code = study.main([str(spec), "--all", "--budget", "20", "--out", str(out), "--tar", str(tar)])
+        assert time.time() - began < 8  # cut at the signal, not at the budget
+        assert code == 143 and signal.getsignal(signal.SIGTERM) is ignore  # and the handler given back
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    first, later = study.load_study(str(spec))[1]
+    assert study.state(out, first) == "partial" and study.state(out, later) == "todo"
+    names = tarfile.open(tar).getnames()
+    assert "results/cartpole-balance/brax-sac.partial/seed_0/summary.json" in names
+    assert "results/cartpole-balance/brax-sac.partial/seed_2/summary.json" not in names

@@ -15,7 +15,9 @@ it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as 
 and is redone by the next call. The peer's seeds run one after another and each is a whole
 run, so a cut peer cell keeps the seeds it finished and the next call trains only the rest
 (its ``cell.json`` then lists every call). ``--tar FILE`` packs the study's cells into FILE after every
-cell, so a call that is cut still hands back what it finished.
+cell, so a call that is cut still hands back what it finished. A SIGTERM (what ``timeout`` and
+most schedulers send first) cuts the running cell as its deadline would: it is kept as partial
+and packed, and the study exits with 143.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import signal
 import subprocess
 import sys
 import tarfile
+import threading
 import time
 from pathlib import Path
 
@@ -35,6 +38,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 EVALS = 6  # evaluations per cell (plus the one at the end)
+STOP = threading.Event()  # set by a SIGTERM: cut the running cell, keep it, run no more
 
 
 def load_study(name: str) -> tuple[str, list[dict]]:
@@ -147,9 +151,8 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
           flush=True)
     start = time.time()
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
-    try:
-        code = proc.wait(timeout=max(deadline - start, 1))
-    except subprocess.TimeoutExpired:  # cut: the metrics on disk are kept, marked partial
+    code = wait_until(proc, max(deadline, start + 1))
+    if code is None:  # cut: the metrics on disk are kept, marked partial
         os.killpg(proc.pid, signal.SIGKILL)
         code = proc.wait()
     wall = time.time() - start
@@ -175,6 +178,16 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     print(f"study: {cell['task']}/{cell['name']} {record['state']} in {wall:.0f} s "
           f"({record['fraction']:.0%} of its steps)", flush=True)
     return record["state"]
+
+
+def wait_until(proc: subprocess.Popen, deadline: float) -> int | None:
+    """The child's exit code, or None once the deadline passes or a stop is asked for first."""
+    while not STOP.is_set() and time.time() < deadline:
+        try:
+            return proc.wait(timeout=min(1.0, max(deadline - time.time(), 0.01)))
+        except subprocess.TimeoutExpired:
+            pass
+    return None
 
 
 def repoint(run_dir: Path, ran_in: Path) -> None:
@@ -222,8 +235,20 @@ def main(argv=None) -> int:
                   f"steps={cell['steps']:,} ~{estimate(out, cell):.0f} s")
         return 0
     deadline = time.time() + args.budget
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: STOP.set())
+    try:
+        return run_cells(out, cells, deadline, args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        STOP.clear()
+
+
+def run_cells(out: Path, cells: list[dict], deadline: float, args) -> int:
+    """The unfinished cells that fit, in order, until the budget or a stop; the exit code."""
     ran = 0
     for cell in cells:
+        if STOP.is_set():
+            break
         if state(out, cell) == "done":
             continue
         left = deadline - time.time()
@@ -237,6 +262,11 @@ def main(argv=None) -> int:
             pack(out, args.tar)
         if args.next:
             break
+    if STOP.is_set():
+        if args.tar:
+            pack(out, args.tar)
+        print("study: stopped by SIGTERM; a cell it cut is kept as partial", flush=True)
+        return 143
     if not ran:
         print("study: no unfinished cell fits the budget", flush=True)
     return 0
