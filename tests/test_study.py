@@ -95,6 +95,7 @@ def test_a_sigterm_cuts_the_running_cell_keeps_it_and_packs_it(tmp_path, monkeyp
         {"task": "cartpole-balance", "algo": "brax-sac", "name": "later", "seeds": 1, "steps": 100,
          "cost_s": 2}]}))
     out, tar = tmp_path / "results", tmp_path / "cells.tgz"
+
     def ignore(signum, frame):  # stands in for the runner's own handling, and keeps it alive
         pass
 
