@@ -70,21 +70,32 @@ def test_kappa_signals_restores_the_run_and_splits_the_sign_by_terminal_rows(tmp
     out = tmp_path / "run"
     assert run(["env=Hopper-v5", "algo=dea", "seeds=2", "total_steps=300", "warmup_steps=100",
                 "batch_size=16", "hidden_sizes=[16]", "log_every=100", "eval_every=0",
-                "eval_episodes=1", "episode_length=200", "progress=false", f"out_dir={out}"]) == 0
+                "eval_episodes=1", "episode_length=200", "progress=false", "checkpoint_every=200",
+                "keep=5", f"out_dir={out}"]) == 0
     signals = load_tool("kappa_signals")
     assert signals.main([str(out), "--every-checkpoint", "--samples", "256",
                          "--json", str(tmp_path / "s.json")]) == 0
     rows = json.loads((tmp_path / "s.json").read_text())["rows"]
-    last = read_metrics(out / "metrics.jsonl")[-1]
-    assert [r["seed"] for r in rows] == [0, 1] and {r["env_steps"] for r in rows} == {300}
+    logged = {m["env_steps"]: m for m in read_metrics(out / "metrics.jsonl")}
+    assert [(r["env_steps"], r["seed"]) for r in rows] == [(200, 0), (200, 1), (300, 0), (300, 1)]
     for r in rows:
-        assert r["kappa_bar"] == pytest.approx(last["kappa/bar"][r["seed"]], abs=1e-6)
-        assert r["kappa"] == pytest.approx(last["kappa/actor"][r["seed"]], abs=1e-6)
+        assert r["kappa_bar"] == pytest.approx(logged[r["env_steps"]]["kappa/bar"][r["seed"]], abs=1e-6)
+        assert r["kappa"] == pytest.approx(logged[r["env_steps"]]["kappa/actor"][r["seed"]], abs=1e-6)
         assert r["atanh_sum"] == pytest.approx(np.arctanh(r["kappa_bar"]) + np.arctanh(r["kappa"]), abs=1e-5)
         share = r["terminal_share"]
         assert 0 < share < 1  # falling hoppers: both kinds of rows are there
         assert r["kappa_signal"] == pytest.approx(share * r["sign_terminal"] + (1 - share) * r["sign_other"], abs=1e-6)
         assert r["kappa_bar_signal"] == pytest.approx(-0.99 * (1 - share) * r["sign_other"], abs=1e-6)
+    # --adam N vector steps (2 envs each) from a checkpoint train as the run did: 200 -> its 300
+    assert signals.main([str(out), "--adam", "50", "--from", "200", "--every", "25",
+                         "--json", str(tmp_path / "a.json")]) == 0
+    adam = json.loads((tmp_path / "a.json").read_text())["rows"]
+    assert [(r["env_steps"], r["seed"]) for r in adam] == [(s, i) for s in (200, 250, 300) for i in (0, 1)]
+    for r in adam:
+        if r["env_steps"] in logged:
+            assert np.tanh(r["rho_bar"]) == pytest.approx(logged[r["env_steps"]]["kappa/bar"][r["seed"]], abs=1e-6)
+            assert np.tanh(r["rho"]) == pytest.approx(logged[r["env_steps"]]["kappa/actor"][r["seed"]], abs=1e-6)
+        assert np.isfinite(r["adam_step_bar"]) and np.isfinite(r["adam_step"]) and r["scale_memory"] > 0
 
 def test_a_null_variant_key_is_labelled_by_what_it_means(report, tmp_path):
     base = {"env": "ant", "algo": "sac", "seeds": 1}

@@ -12,6 +12,14 @@ terminal transition. Adam removes constant factors, so where terminal transition
 ρ̄ = atanh κ̄ and ρ = atanh κ move by equal and opposite steps; this prints, per seed, the
 share of terminal transitions and the mean sign(r) on terminal and on other transitions, so
 one can see whether the terminal ones push κ where κ̄ gets no push.
+
+``--adam N`` instead trains on from the newest checkpoint (``--from STEP``: that one) for N
+vector steps and prints, every ``--every`` steps and per seed, ρ̄ and ρ with each one's Adam
+step m/√v (lr times it is the step Adam takes), and ``scale_memory``: Adam's remembered ratio
+of κ̄'s to κ's gradient scale, √(v̄/v), over the ratio the tanh factors give now,
+γ(1 − κ̄²)/(1 − κ²). Adam divides by a second moment averaged over about 1/(1 − β₂) = 1000
+updates, so where κ̄ has moved its gradient scale and this is above 1, κ̄'s steps are the
+smaller for the same sign signal and the two stop mirroring.
 """
 
 from __future__ import annotations
@@ -87,12 +95,54 @@ def signals(cfg, core_parts, state, key, samples: int) -> dict:
             "atanh_sum": float(learner.rho_bar + learner.rho)}
 
 
+def adam_rows(cfg, learner, env_steps: int) -> list[dict]:
+    """Per seed: ρ̄, ρ, each Adam step m/√v, and the scale memory (see the module doc)."""
+
+    def moments(opt):
+        adam = opt[0]  # optax.adam: (ScaleByAdamState, EmptyState)
+        return np.asarray(adam.mu).reshape(-1), np.asarray(adam.nu).reshape(-1)
+
+    (mu_bar, nu_bar), (mu, nu) = moments(learner.rho_bar_opt), moments(learner.rho_opt)
+    rho_bar, rho = np.asarray(learner.rho_bar).reshape(-1), np.asarray(learner.rho).reshape(-1)
+    now = cfg.gamma * (1 - np.tanh(rho_bar) ** 2) / (1 - np.tanh(rho) ** 2)
+    return [{"env_steps": env_steps, "seed": i, "rho_bar": float(rho_bar[i]), "rho": float(rho[i]),
+             "adam_step_bar": float(mu_bar[i] / np.sqrt(nu_bar[i])), "adam_step": float(mu[i] / np.sqrt(nu[i])),
+             "scale_memory": float(np.sqrt(nu_bar[i] / nu[i]) / now[i]),
+             "atanh_sum": float(rho_bar[i] + rho[i])} for i in range(len(rho))]
+
+
+ADAM_ROW = ("| {env_steps:,} | {seed} | {rho_bar:.4f} | {rho:.4f} | {adam_step_bar:+.3f} | "
+            "{adam_step:+.3f} | {scale_memory:.3f} | {atanh_sum:.4f} |")
+
+
+def train_on(cfg, driver, ckpt, step: int, vector_steps: int, every: int) -> list[dict]:
+    """``adam_rows`` every ``every`` vector steps while the run trains on from checkpoint ``step``."""
+    iteration = driver.restore(ckpt, step)["iteration"]
+    end, rows = iteration + vector_steps, []
+    print("| env steps | seed | ρ̄ | ρ | Adam step of ρ̄ (m/√v) | of ρ | scale memory | atanh κ̄ + atanh κ |")
+    print("|---|---|---|---|---|---|---|---|")
+    while True:
+        new = adam_rows(cfg, driver.learner(), iteration * cfg.parallel_envs)
+        rows += new
+        for r in new:
+            print(ADAM_ROW.format(**r), flush=True)
+        if iteration >= end:
+            return rows
+        n = min(every, end - iteration)
+        driver.advance(iteration, n, True)
+        iteration += n
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--every-checkpoint", action="store_true", help="each kept checkpoint, oldest first")
     parser.add_argument("--samples", type=int, default=16384)
     parser.add_argument("--json", type=Path, help="also write the rows here")
+    parser.add_argument("--adam", type=int, metavar="N", help="train on N vector steps from a "
+                        "checkpoint, printing ρ̄, ρ and their Adam steps (see the module doc)")
+    parser.add_argument("--from", dest="start", type=int, help="with --adam: this checkpoint's step")
+    parser.add_argument("--every", type=int, default=25, help="with --adam: a row every this many vector steps")
     args = parser.parse_args(argv)
 
     from dea_mjx.learner import make_learner
@@ -101,6 +151,16 @@ def main(argv=None) -> int:
     cfg, driver, ckpt, steps = open_run(args.run_dir)
     task = get_task(cfg.env)
     learner = make_learner(cfg, task.obs_size, task.action_size)
+    if args.adam:
+        start = args.start if args.start is not None else steps[-1]
+        if start not in steps:
+            raise SystemExit(f"error: --from {start}: no such checkpoint; kept: {', '.join(map(str, steps))}")
+        print(f"{args.run_dir} ({cfg.env}), trained on from checkpoint {start:,} for {args.adam:,} vector steps")
+        rows = train_on(cfg, driver, ckpt, start, args.adam, max(args.every, 1))
+        ckpt.close()
+        if args.json:
+            args.json.write_text(json.dumps({"run_dir": str(args.run_dir), "from": start, "rows": rows}, indent=2))
+        return 0
     rows = []
     print(f"{args.run_dir} ({cfg.env}, {args.samples:,} replay rows per seed and checkpoint)")
     print("| env steps | seed | terminal share | mean sign(r), terminal | mean sign(r), other "
