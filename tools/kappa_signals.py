@@ -151,6 +151,8 @@ def main(argv=None) -> int:
     cfg, driver, ckpt, steps = open_run(args.run_dir)
     task = get_task(cfg.env)
     learner = make_learner(cfg, task.obs_size, task.action_size)
+    if args.adam is not None and args.adam < 1:
+        raise SystemExit(f"error: --adam {args.adam}: give a number of vector steps, 1 or more")
     if args.adam:
         start = args.start if args.start is not None else steps[-1]
         if start not in steps:
