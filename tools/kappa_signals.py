@@ -111,6 +111,29 @@ def adam_rows(cfg, learner, env_steps: int) -> list[dict]:
              "atanh_sum": float(rho_bar[i] + rho[i])} for i in range(len(rho))]
 
 
+def checkpoint_signals(cfg, driver, ckpt, steps: list[int], samples: int) -> list[dict]:
+    """``signals`` per seed at each of ``steps``' checkpoints, printed as a table as they come."""
+    from dea_mjx.learner import make_learner
+    from envs import get_task
+
+    task = get_task(cfg.env)
+    learner = make_learner(cfg, task.obs_size, task.action_size)
+    print("| env steps | seed | terminal share | mean sign(r), terminal | mean sign(r), other "
+          "| κ̄'s signal −γ(1−d)sign | κ's signal sign | κ̄ | κ | atanh κ̄ + atanh κ |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for step in steps:
+        driver.restore(ckpt, step)
+        for seed in range(cfg.seeds):
+            state = jax.tree.map(lambda x: x[seed], driver.state)  # one seed too has the seeds axis
+            rows.append({"env_steps": step, "seed": seed, **signals(
+                cfg, (learner.actor, learner.critic), state, jax.random.PRNGKey(seed), samples)})
+            print("| {env_steps:,} | {seed} | {terminal_share:.3f} | {sign_terminal:+.3f} | {sign_other:+.3f} "
+                  "| {kappa_bar_signal:+.3f} | {kappa_signal:+.3f} | {kappa_bar:.3f} | {kappa:.3f} "
+                  "| {atanh_sum:.3f} |".format(**rows[-1]), flush=True)
+    return rows
+
+
 ADAM_ROW = ("| {env_steps:,} | {seed} | {rho_bar:.4f} | {rho:.4f} | {adam_step_bar:+.3f} | "
             "{adam_step:+.3f} | {scale_memory:.3f} | {atanh_sum:.4f} |")
 
@@ -144,44 +167,24 @@ def main(argv=None) -> int:
     parser.add_argument("--from", dest="start", type=int, help="with --adam: this checkpoint's step")
     parser.add_argument("--every", type=int, default=25, help="with --adam: a row every this many vector steps")
     args = parser.parse_args(argv)
-
-    from dea_mjx.learner import make_learner
-    from envs import get_task
-
-    cfg, driver, ckpt, steps = open_run(args.run_dir)
-    task = get_task(cfg.env)
-    learner = make_learner(cfg, task.obs_size, task.action_size)
     if args.adam is not None and args.adam < 1:
         raise SystemExit(f"error: --adam {args.adam}: give a number of vector steps, 1 or more")
+
+    cfg, driver, ckpt, steps = open_run(args.run_dir)
     if args.adam:
         start = args.start if args.start is not None else steps[-1]
         if start not in steps:
             raise SystemExit(f"error: --from {start}: no such checkpoint; kept: {', '.join(map(str, steps))}")
         print(f"{args.run_dir} ({cfg.env}), trained on from checkpoint {start:,} for {args.adam:,} vector steps")
-        rows = train_on(cfg, driver, ckpt, start, args.adam, max(args.every, 1))
-        ckpt.close()
-        if args.json:
-            args.json.write_text(json.dumps({"run_dir": str(args.run_dir), "from": start, "rows": rows}, indent=2))
-        return 0
-    rows = []
-    print(f"{args.run_dir} ({cfg.env}, {args.samples:,} replay rows per seed and checkpoint)")
-    print("| env steps | seed | terminal share | mean sign(r), terminal | mean sign(r), other "
-          "| κ̄'s signal −γ(1−d)sign | κ's signal sign | κ̄ | κ | atanh κ̄ + atanh κ |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for step in steps if args.every_checkpoint else steps[-1:]:
-        driver.restore(ckpt, step)
-        for seed in range(cfg.seeds):
-            state = jax.tree.map(lambda x: x[seed], driver.state)  # one seed too has the seeds axis
-            rows.append({"env_steps": step, "seed": seed, **signals(
-                cfg, (learner.actor, learner.critic), state, jax.random.PRNGKey(seed), args.samples)})
-            print("| {env_steps:,} | {seed} | {terminal_share:.3f} | {sign_terminal:+.3f} | {sign_other:+.3f} "
-                  "| {kappa_bar_signal:+.3f} | {kappa_signal:+.3f} | {kappa_bar:.3f} | {kappa:.3f} "
-                  "| {atanh_sum:.3f} |".format(**rows[-1]), flush=True)
+        report = {"from": start, "rows": train_on(cfg, driver, ckpt, start, args.adam, max(args.every, 1))}
+    else:
+        print(f"{args.run_dir} ({cfg.env}, {args.samples:,} replay rows per seed and checkpoint)")
+        chosen = steps if args.every_checkpoint else steps[-1:]
+        report = {"rows": checkpoint_signals(cfg, driver, ckpt, chosen, args.samples)}
     ckpt.close()
     if args.json:
-        args.json.write_text(json.dumps({"run_dir": str(args.run_dir), "rows": rows}, indent=2))
+        args.json.write_text(json.dumps({"run_dir": str(args.run_dir), **report}, indent=2))
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
