@@ -8,6 +8,10 @@ A driver owns the training state of every seed and offers five things:
     learner() -> LearnerState                the learner of seed 0's first device (for checks)
     updates() -> int                         gradient updates applied so far (per seed)
 
+and may offer ``step_split() -> dict``: where a vector step's wall time went in this process
+(the host driver: the envs, launching the jitted call, waiting for its action), which a run's
+summary then carries.
+
 ``mjx``: envs step inside one jitted chunk program on the device. ``host``: CPU MuJoCo envs
 step in Python, one jitted call per env step. ``DRIVERS`` maps a backend name to its driver:
 a new backend is a new class here (or a module) plus one entry in that table.
@@ -15,6 +19,7 @@ a new backend is a new class here (or a module) plus one entry in that table.
 
 from __future__ import annotations
 
+import time
 from typing import Protocol
 
 import jax
@@ -151,6 +156,9 @@ class HostDriver:
         self.obs = self._shaped(self.env.reset())
         self.action = None  # the first action is drawn by the first advance (or restored)
         self.returns = np.zeros(S * E)
+        # This process's vector steps, apart for warm-up and learning: [steps, env, launch, wait].
+        self.seconds = {"warmup": [0, 0.0, 0.0, 0.0], "learning": [0, 0.0, 0.0, 0.0]}
+        self._compiled = False
 
     def _shaped(self, x) -> np.ndarray:
         return np.asarray(x).reshape((self.S, self.E) + np.shape(x)[1:])
@@ -162,10 +170,11 @@ class HostDriver:
     def advance(self, first: int, n: int, learning: bool) -> dict:
         S, E = self.S, self.E
         if self.action is None:
-            self.state, action = self._first(self.state, self.obs, jnp.bool_(self._learning(-1)))
+            self.state, action = self._first(self.state, self.obs, np.bool_(self._learning(-1)))
             self.action = np.asarray(action)
         finished_sum, finished_n, metrics = np.zeros(S), np.zeros(S), {}
         for t in range(first, first + n):
+            start = time.perf_counter()
             step = self.env.step(self.action.reshape(S * E, -1))
             self.returns += step.reward
             done = step.terminated | step.truncated
@@ -174,14 +183,35 @@ class HostDriver:
             self.returns[done] = 0.0
             batch_step = type(step)(*(self._shaped(x) for x in step))
             next_obs = self._shaped(step.obs)
+            stepped = time.perf_counter()
+            # A numpy flag, not a jnp one: a jnp scalar is one more dispatch and transfer per step.
             self.state, action, metrics = self._step(self.state, self.obs, self.action, batch_step,
-                                                     next_obs, jnp.bool_(self._learning(t)))
+                                                     next_obs, np.bool_(self._learning(t)))
+            launched = time.perf_counter()
             self.action = np.asarray(action)  # the env needs it now: the one sync per step
             self.obs = next_obs
+            if not self._compiled:  # this process's first step compiled the program: not a step's time
+                self._compiled = True
+                continue
+            split = self.seconds["learning" if self._learning(t) else "warmup"]
+            split[0] += 1
+            split[1] += stepped - start
+            split[2] += launched - stepped
+            split[3] += time.perf_counter() - launched
         learned = self._learning(first + n - 1)
         metrics = jax.device_get(metrics) if learned else {}
         return metrics | {"train/episodes": finished_n,
                           "train/return": np.where(finished_n > 0, finished_sum / np.maximum(finished_n, 1), np.nan)}
+
+    def step_split(self) -> dict:
+        """Milliseconds per vector step in this process, warm-up and learning steps apart:
+        stepping the envs (and shaping their output), launching the jitted step, and waiting
+        for its action (the device's work, transfers included), over the ``steps`` it ran
+        after its first (which compiles the step program)."""
+        def per_step(steps, *seconds):
+            ms = [round(1e3 * x / max(steps, 1), 4) for x in seconds]
+            return {"steps": steps, **dict(zip(("env_ms", "launch_ms", "wait_ms"), ms))}
+        return {phase: per_step(*split) for phase, split in self.seconds.items()}
 
     def evaluate(self, index: int) -> np.ndarray:
         from dea_mjx.evaluate import host_evaluate

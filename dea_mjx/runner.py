@@ -177,7 +177,7 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
     meta = meta or {"iteration": 0, "env_steps": 0, "eval_count": 0, "last_eval": None, "elapsed": 0.0}
     t0 = started - meta["elapsed"]  # time/elapsed and wall_s continue across resumes
     iteration, warmup, E = meta["iteration"], cfg.warmup_vector_steps, cfg.parallel_envs
-    first_learning_log, startup = None, {}
+    first_learning_log, startup, evaluate_s = None, {}, 0.0
     points = log_points(cfg, iteration)
     for end in points:
         learning = iteration >= warmup
@@ -191,7 +191,9 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
         final = end == points[-1]
         if learning and (final or reliability.due(cfg.eval_every, before, end * E)):
             logger.status("evaluating")
+            evaluating = time.time()
             record["eval/return"] = driver.evaluate(meta["eval_count"])
+            evaluate_s += time.time() - evaluating
             meta = meta | {"eval_count": meta["eval_count"] + 1, "last_eval": _listify(record["eval/return"])}
         record["updates"] = driver.updates()
         logger.log(record)
@@ -207,6 +209,8 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
                 f"continue with: python -m dea_mjx.run resume=true out_dir={out}")
     return {"env_steps": iteration * E, "eval_return": meta["last_eval"],
             "wall_s": time.time() - t0, "start_to_first_learning_log_s": first_learning_log,
+            "evaluate_s": evaluate_s,  # this process's evaluations, in wall_s
+            "step_split": driver.step_split() if hasattr(driver, "step_split") else None,
             "startup": startup | {"first_learning_log_s": first_learning_log}}
 
 

@@ -28,6 +28,18 @@ def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
     assert report["total_s"] > 0
 
 
+@pytest.mark.slow
+def test_loop_row_splits_a_real_host_run_and_sets_it_beside_the_call_alone(tmp_path):
+    benchmark = load_tool("benchmark")
+    out = tmp_path / "bench.json"
+    benchmark.main(["--quick", "--modes", "loop", "--seeds", "1", "--out", str(out)])
+    (row,) = json.loads(out.read_text())["results"]
+    assert (row["mode"], row["env"], row["seeds"]) == ("loop", "cheetah-run", 1)
+    assert row["steps"] + row["warmup_split"]["steps"] == row["total_steps"] - 1  # less the compiling one
+    assert all(row[k] > 0 for k in ("env_ms", "launch_ms", "wait_ms", "call_alone_ms"))
+    assert row["loop_over_alone"] == (row["launch_ms"] + row["wait_ms"]) / row["call_alone_ms"]
+
+
 def test_interleaved_rows_take_their_repeats_in_turn():
     """Side-by-side rows share the machine's noise: each call warms once, then the repeats go
     A, B, A, B, ... and each row's median comes from its own timings."""

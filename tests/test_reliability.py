@@ -62,9 +62,17 @@ def test_killed_mjx_run_resumes_to_the_straight_run(tmp_path):
 
 def test_host_run_resumes_exactly_and_can_extend(tmp_path):
     straight, parts = tmp_path / "straight", tmp_path / "parts"
-    train(load_config(HOST + ["total_steps=50", f"out_dir={straight}"]))
+    whole = train(load_config(HOST + ["total_steps=50", f"out_dir={straight}"]))
     train(load_config(HOST + ["total_steps=30", f"out_dir={parts}"]))
-    train(load_config(HOST + ["total_steps=50", "resume=true", f"out_dir={parts}"]))
+    extended = train(load_config(HOST + ["total_steps=50", "resume=true", f"out_dir={parts}"]))
+    # The summary says where each process's vector steps went, and what evaluating took.
+    # Steps 0-18 fill the 20-row warm-up; step 19 is the first to learn. A process's first
+    # step compiles the program and is left out.
+    assert [whole["step_split"][p]["steps"] for p in ("warmup", "learning")] == [18, 31]
+    assert [extended["step_split"][p]["steps"] for p in ("warmup", "learning")] == [0, 19]
+    assert all(whole["step_split"][p][k] > 0 for p in ("warmup", "learning")
+               for k in ("env_ms", "launch_ms", "wait_ms"))
+    assert 0 < whole["evaluate_s"] < whole["wall_s"]
     a, b = learner_rows(straight / "metrics.jsonl"), learner_rows(parts / "metrics.jsonl")
     assert [r["env_steps"] for r in b] == [10, 20, 30, 40, 50]
     # The 30-step run evaluated at its end (30), the straight one did not: compare the rest.

@@ -464,6 +464,35 @@ def bench_compile(env_name: str, envs: int, seeds: int, sets: tuple[str, ...], q
     return rows
 
 
+def bench_loop(env_name: str, seeds: int, quick: bool) -> dict:
+    """The host path as trained: a short real run (interactive regime: N = 2, UTD 1, one env
+    per seed) and where its vector steps went (the summary's ``step_split``: the envs,
+    launching the jitted step, waiting for its action), beside the same sizes' jitted step
+    timed alone on fixed inputs (``faithful_call``); ``loop_over_alone`` is what the loop adds
+    to the call."""
+    from dea_mjx.config import load_config
+    from dea_mjx.runner import train
+    from envs import get_task
+
+    task = get_task(env_name)
+    warmup, total = (300, 1300) if quick else (1000, 6000)
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = train(load_config([
+            f"env={env_name}", "backend=host", "regime=interactive", f"seeds={seeds}",
+            f"warmup_steps={warmup}", f"total_steps={total}", "eval_every=0", "eval_episodes=1",
+            "buffer_size=100000", "progress=false", "compile_cache=off", f"out_dir={tmp}/run"]))
+    call, row = faithful_call(task.obs_size, task.action_size, 2, 1, seeds, 20 if quick else 100)
+    first, times = timed(call, 5)
+    alone_ms = statistics.median(times) / (20 if quick else 100) * 1e3
+    split = summary["step_split"]["learning"]  # the learning steps, as the call alone is one
+    in_loop = split["launch_ms"] + split["wait_ms"]
+    return {"kind": "dea", "mode": "loop", "env": env_name, "ensemble_size": 2, "updates_per_step": 1,
+            "seeds": seeds, "total_steps": total, "warmup_steps": warmup, **split,
+            "warmup_split": summary["step_split"]["warmup"], "wall_s": summary["wall_s"],
+            "call_alone_ms": alone_ms, "loop_over_alone": in_loop / alone_ms,
+            "env_steps_per_s_per_seed": 1e3 / (split["env_ms"] + in_loop)}
+
+
 def markdown(results: list[dict]) -> str:
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
              "| updates/s total | compile s | peak MiB |",
@@ -513,7 +542,10 @@ def main(argv=None) -> int:
                              "the faithful N = 10, UTD 20 update at 1 and 10 seeds, and with --envs the massive "
                              "preset's DEA chunk), profile (under the JAX profiler, per update: device busy "
                              "time, kernels and the costliest ones; the faithful N = 10, UTD 20 update, "
-                             "and with --envs the massive preset's chunk, SAC rule and DEA)")
+                             "and with --envs the massive preset's chunk, SAC rule and DEA), loop (a short real host "
+                             "run, interactive regime, --seeds seeds of each --envs task, default "
+                             "cheetah-run: ms per learning vector step in the envs, launching the jitted step "
+                             "and waiting for its action, beside that step timed alone)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a config setting for our preset, pair and compile rows, after the preset's (repeatable)")
@@ -642,6 +674,10 @@ def main(argv=None) -> int:
                 for row in rows:
                     row["env_steps_per_s"] = n * iterations / row["chunk_s"]
                 emit(*rows)
+    if "loop" in modes:  # the host path as trained, real envs: where a vector step goes
+        for name in (args.envs or "cheetah-run").split(","):
+            for seeds in [int(x) for x in args.seeds.split(",")]:
+                emit(bench_loop(name, seeds, args.quick))
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         emit(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
     if "profile" in modes:  # where one update's time goes: the faithful N = 10, UTD 20 update,
