@@ -30,3 +30,13 @@ cells:
   # Its seeds run one after another (~170 s per 1M steps on an H100, compilation included)
   # and each finished seed is kept, so the cell may take several calls.
   - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
+  # The peer's learner settings that differ from our massive preset's, in ours: Playground's
+  # learning rate (1e-3 for actor, critics and α), Brax SAC's target entropy (−|A|/2 = −3) and
+  # a replay that holds the whole run (2M rows). If these close the gap to the peer's 739-779,
+  # the gap is settings, not the code.
+  - {task: cheetah-run, algo: sac, name: sac-peer-settings, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 180, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001,
+                          alpha_lr=0.001, target_entropy=-3, buffer_size=2000000]}
+  - {task: cheetah-run, algo: dea, name: dea-peer-settings, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 290, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, alpha_lr=0.001,
+                          target_entropy=-3, buffer_size=2000000]}
