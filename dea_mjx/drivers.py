@@ -183,17 +183,17 @@ class HostDriver:
             self.returns[done] = 0.0
             batch_step = type(step)(*(self._shaped(x) for x in step))
             next_obs = self._shaped(step.obs)
-            stepped = time.perf_counter()
+            stepped, learns = time.perf_counter(), self._learning(t)
             # A numpy flag, not a jnp one: a jnp scalar is one more dispatch and transfer per step.
             self.state, action, metrics = self._step(self.state, self.obs, self.action, batch_step,
-                                                     next_obs, np.bool_(self._learning(t)))
+                                                     next_obs, np.bool_(learns))
             launched = time.perf_counter()
             self.action = np.asarray(action)  # the env needs it now: the one sync per step
             self.obs = next_obs
             if not self._compiled:  # this process's first step compiled the program: not a step's time
                 self._compiled = True
                 continue
-            split = self.seconds["learning" if self._learning(t) else "warmup"]
+            split = self.seconds["learning" if learns else "warmup"]
             split[0] += 1
             split[1] += stepped - start
             split[2] += launched - stepped

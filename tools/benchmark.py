@@ -481,9 +481,10 @@ def bench_loop(env_name: str, seeds: int, quick: bool) -> dict:
             f"env={env_name}", "backend=host", "regime=interactive", f"seeds={seeds}",
             f"warmup_steps={warmup}", f"total_steps={total}", "eval_every=0", "eval_episodes=1",
             "buffer_size=100000", "progress=false", "compile_cache=off", f"out_dir={tmp}/run"]))
-    call, row = faithful_call(task.obs_size, task.action_size, 2, 1, seeds, 20 if quick else 100)
-    first, times = timed(call, 5)
-    alone_ms = statistics.median(times) / (20 if quick else 100) * 1e3
+    calls = 20 if quick else 100  # steps per timed call of the step alone
+    call, _ = faithful_call(task.obs_size, task.action_size, 2, 1, seeds, calls)
+    _, times = timed(call, 5)
+    alone_ms = statistics.median(times) / calls * 1e3
     split = summary["step_split"]["learning"]  # the learning steps, as the call alone is one
     in_loop = split["launch_ms"] + split["wait_ms"]
     return {"kind": "dea", "mode": "loop", "env": env_name, "ensemble_size": 2, "updates_per_step": 1,

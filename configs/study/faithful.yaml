@@ -9,8 +9,8 @@ cells:
   - {task: Hopper-v5, algo: sac, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 280}
   # Interactive regime (N = 2, UTD 1), dm_control on CPU MuJoCo, 100k env steps. cost_s from
   # the DEA cell's cut attempt on an H100 (92% in 569 s: 4.6 ms a vector step while training,
-  # ~14 s an evaluation of 10 episodes per seed): more than one call holds, so these wait for a
-  # faster host step (the runs' summaries now split a step's time: envs, launch, wait).
+  # ~14 s an evaluation of 10 episodes per seed): more than the ~570 s a call leaves, so these
+  # wait for a faster host step (the runs' summaries now split a step's time: envs, launch, wait).
   - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 620,
      extra: [buffer_size=100000]}
   - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 620,
