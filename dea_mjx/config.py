@@ -85,6 +85,8 @@ class Config:
     # Task overrides (0 = the task's own).
     episode_length: int = key(0, "agent steps per episode; 0 = the task's")
     action_repeat: int = key(0, "physics steps per agent step; 0 = the task's")
+    env_workers: int = key(0, "host backend: processes stepping the training envs; 0 = this process")
+    eval_workers: int = key(0, "host backend: processes stepping the evaluation envs; 0 = this process")
     # Evaluation, logging, outputs.
     eval_every: int = key(10_000, "env steps per seed between deterministic evaluations; 0 = at the end")
     eval_episodes: int = key(5, "episodes per seed and evaluation")
@@ -122,7 +124,7 @@ KEYS = tuple(f.name for f in fields(Config))
 REGIMES = ("interactive", "sample_efficient", "massive")
 # What a resume may change: how far the run goes and how it reports, not what it computes.
 RESUMABLE = ("total_steps", "eval_every", "log_every", "checkpoint_every", "keep", "progress",
-             "compile_cache", "resume", "out_dir")
+             "compile_cache", "env_workers", "eval_workers", "resume", "out_dir")
 EXAMPLES = {int: "batch_size=256", float: "tau=0.005", bool: "learn_kappa=false",
             str: "algo=sac", tuple: "hidden_sizes=[256,256]"}
 
@@ -252,7 +254,7 @@ def validate(cfg: Config) -> None:
     from envs import TaskError, get_task, resolve_backend
 
     try:
-        resolve_backend(get_task(cfg.env), cfg.backend)
+        backend = resolve_backend(get_task(cfg.env), cfg.backend)
     except TaskError as err:
         raise ConfigError(str(err)) from None
     _require(cfg.algo in RULES, f"unknown algo {cfg.algo!r}; choose one of: {', '.join(RULES)}")
@@ -261,9 +263,13 @@ def validate(cfg: Config) -> None:
         value = getattr(cfg, name)
         _require(value > 0, f"{name} must be a positive integer, got {value}")
     for name in ("warmup_steps", "eval_every", "checkpoint_every", "episode_length",
-                 "action_repeat", "devices"):
+                 "action_repeat", "devices", "env_workers", "eval_workers"):
         value = getattr(cfg, name)
         _require(value >= 0, f"{name} must be >= 0, got {value}")
+    for name in ("env_workers", "eval_workers"):
+        _require(getattr(cfg, name) == 0 or backend == "host",
+                 f"{name}={getattr(cfg, name)} steps host envs, but env={cfg.env} runs on the mjx "
+                 f"backend (its envs are one jitted program); use {name}=0 or backend=host")
     _require(cfg.ensemble_size >= 2, f"ensemble_size must be >= 2, got {cfg.ensemble_size}")
     _require(cfg.batch_size <= cfg.buffer_size,
              f"batch_size={cfg.batch_size} is larger than buffer_size={cfg.buffer_size}")

@@ -68,6 +68,7 @@ class Driver(Protocol):
     def restore(self, ckpt, step: int) -> dict: ...
     def learner(self): ...
     def updates(self) -> int: ...
+    def close(self) -> None: ...
 
 
 class MjxDriver:
@@ -121,6 +122,9 @@ class MjxDriver:
     def updates(self) -> int:
         return int(np.asarray(self.state.learner.step).reshape(-1)[0])
 
+    def close(self) -> None:
+        pass  # nothing outside the device to stop
+
 
 def host_step(spread: parallel.Spread, trainer):
     """The host path's per-env-step program over every seed. Always under ``vmap``, one seed
@@ -134,17 +138,16 @@ class HostDriver:
 
     def __init__(self, cfg: Config, spread: parallel.Spread, programs: Programs):
         from dea_mjx.train import make_host_train
-        from envs import get_task
-        from envs.host import HostVecEnv
+        from envs import get_task, host_vec_env
 
         task = get_task(cfg.env)
         S, E = cfg.seeds, cfg.parallel_envs
         # Env j of seed i: a seed of its own, disjoint from every eval env's.
-        self.env = HostVecEnv(task, [(cfg.seed + i) * 1000 + j for i in range(S) for j in range(E)],
-                              **task_lengths(cfg))
-        self.eval_env = HostVecEnv(task, [10**6 + (cfg.seed + i) * 1000 + j
-                                          for i in range(S) for j in range(cfg.eval_episodes)],
-                                   **task_lengths(cfg))
+        self.env = host_vec_env(task, [(cfg.seed + i) * 1000 + j for i in range(S) for j in range(E)],
+                                workers=cfg.env_workers, **task_lengths(cfg))
+        self.eval_env = host_vec_env(task, [10**6 + (cfg.seed + i) * 1000 + j
+                                            for i in range(S) for j in range(cfg.eval_episodes)],
+                                     workers=cfg.eval_workers, **task_lengths(cfg))
         trainer = make_host_train(cfg, task.obs_size, task.action_size, E)
         self.cfg, self.S, self.E = cfg, S, E
         keys = spread.place_seeds(seed_keys(cfg))
@@ -234,6 +237,12 @@ class HostDriver:
 
     def updates(self) -> int:
         return int(np.asarray(self.state.learner.step).reshape(-1)[0])
+
+    def close(self) -> None:
+        """Stops the env worker processes, if any (after the last checkpoint read their envs)."""
+        for env in (self.env, self.eval_env):
+            if hasattr(env, "close"):
+                env.close()
 
 
 DRIVERS: dict[str, type] = {"mjx": MjxDriver, "host": HostDriver}

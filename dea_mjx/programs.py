@@ -103,7 +103,8 @@ def enable_cache(setting: str) -> Path | None:
 
 # Config keys the host loop alone reads: they never enter a compiled program.
 HOST_ONLY = ("total_steps", "warmup_steps", "eval_every", "log_every", "checkpoint_every", "keep",
-             "resume", "out_dir", "progress", "compile_cache", "regime", "seed")
+             "resume", "out_dir", "progress", "compile_cache", "regime", "seed", "env_workers",
+             "eval_workers")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "mujoco", "mujoco-mjx", "brax", "playground")
 
 

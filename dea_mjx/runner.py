@@ -149,6 +149,7 @@ def train(cfg: Config) -> dict:
     programs = Programs(on_compile=lambda name: logger.status(f"compiling the {name} program"),
                         lowered=cache / "lowered" if cache else None,
                         fingerprint=fingerprint(cfg) if cache else None, started=started)
+    driver = None
     try:
         with reliability.SignalStop() as stop:
             startup["driver_start_s"] = time.time() - started
@@ -161,6 +162,8 @@ def train(cfg: Config) -> dict:
     finally:
         logger.close()
         ckpt.close()
+        if driver is not None:
+            driver.close()
     save_params(out, driver.learner())
     stats = jax.devices()[0].memory_stats() or {}
     summary |= {"out_dir": str(out), "backend": backend, "device": jax.devices()[0].device_kind,

@@ -3,6 +3,7 @@
     from envs import make_mjx, make_host, get_task
     env = make_mjx("cheetah-run", num_envs=1024)        # pure functions, jittable
     env = make_host("Hopper-v5", seeds=[0, 1, 2])       # CPU MuJoCo, numpy in/out
+    env = make_host("Hopper-v5", seeds=range(40), workers=4)  # the same, in 4 processes
 """
 
 from envs.mjx import MjxVecEnv
@@ -10,7 +11,7 @@ from envs.types import EnvStep
 from envs.tasks import BACKENDS, TASKS, Task, TaskError, get_task, resolve_backend, table
 
 __all__ = ["BACKENDS", "TASKS", "EnvStep", "MjxVecEnv", "Task", "TaskError", "get_task",
-           "make_host", "make_mjx", "resolve_backend", "table"]
+           "host_vec_env", "make_host", "make_mjx", "resolve_backend", "table"]
 
 
 def make_mjx(name: str, num_envs: int, episode_length: int | None = None,
@@ -21,9 +22,20 @@ def make_mjx(name: str, num_envs: int, episode_length: int | None = None,
 
 
 def make_host(name: str, seeds: list[int], episode_length: int | None = None,
-              action_repeat: int | None = None):
-    from envs.host import HostVecEnv
-
+              action_repeat: int | None = None, workers: int = 0):
     task = get_task(name)
     resolve_backend(task, "host")
+    return host_vec_env(task, seeds, episode_length, action_repeat, workers)
+
+
+def host_vec_env(task: Task, seeds: list[int], episode_length: int | None = None,
+                 action_repeat: int | None = None, workers: int = 0):
+    """Host envs stepped in this process (``workers=0``) or in that many worker processes
+    (``envs.workers``): the same envs and the same numbers either way."""
+    if workers:
+        from envs.workers import WorkerVecEnv
+
+        return WorkerVecEnv(task, seeds, episode_length, action_repeat, workers)
+    from envs.host import HostVecEnv
+
     return HostVecEnv(task, seeds, episode_length, action_repeat)

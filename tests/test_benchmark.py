@@ -32,12 +32,15 @@ def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
 def test_loop_row_splits_a_real_host_run_and_sets_it_beside_the_call_alone(tmp_path):
     benchmark = load_tool("benchmark")
     out = tmp_path / "bench.json"
-    benchmark.main(["--quick", "--modes", "loop", "--seeds", "1", "--out", str(out)])
-    (row,) = json.loads(out.read_text())["results"]
-    assert (row["mode"], row["env"], row["seeds"]) == ("loop", "cheetah-run", 1)
-    assert row["steps"] + row["warmup_split"]["steps"] == row["total_steps"] - 1  # less the compiling one
-    assert all(row[k] > 0 for k in ("env_ms", "launch_ms", "wait_ms", "call_alone_ms"))
-    assert row["loop_over_alone"] == (row["launch_ms"] + row["wait_ms"]) / row["call_alone_ms"]
+    benchmark.main(["--quick", "--modes", "loop", "--seeds", "1", "--workers", "0,1", "--out", str(out)])
+    here, there = json.loads(out.read_text())["results"]
+    assert [r["env_workers"] for r in (here, there)] == [0, 1]  # the envs in the run's process, then in one worker
+    for row in (here, there):
+        assert (row["mode"], row["env"], row["seeds"], row["eval_envs"]) == ("loop", "cheetah-run", 1, 2)
+        assert row["steps"] + row["warmup_split"]["steps"] == row["total_steps"] - 1  # less the compiling one
+        assert all(row[k] > 0 for k in ("env_ms", "launch_ms", "wait_ms", "call_alone_ms", "driver_build_s"))
+        assert 0 < row["evaluate_s"] < row["wall_s"]
+        assert row["loop_over_alone"] == (row["launch_ms"] + row["wait_ms"]) / row["call_alone_ms"]
 
 
 def test_interleaved_rows_take_their_repeats_in_turn():

@@ -89,6 +89,43 @@ def test_gymnasium_hopper_falling_terminates():
     assert step.terminated[0] and not step.truncated[0]
 
 
+@pytest.mark.parametrize("name", ["Hopper-v5", "cheetah-run"])
+def test_worker_envs_are_the_in_process_envs_step_for_step(name):
+    """Five envs over three workers (shards of 2, 1, 2): every field of every step, resets
+    included, equals the in-process loop's; a state moves either way between the two."""
+    task, seeds = get_task(name), [3, 4, 5, 6, 7]
+    here, there = make_host(name, seeds, episode_length=12), make_host(name, seeds, episode_length=12, workers=3)
+    try:
+        np.testing.assert_array_equal(here.reset(), there.reset())
+        actions = np.random.default_rng(0).uniform(-1, 1, (40, 5, task.action_size))
+        for t, a in enumerate(actions):
+            if t == 20:  # swap states: each continues from the other's
+                mine, theirs = here.get_state(), there.get_state()
+                here.set_state(theirs)
+                there.set_state(mine)
+            for x, y in zip(here.step(a), there.step(a)):
+                np.testing.assert_array_equal(x, y)
+    finally:
+        there.close()
+
+
+def test_a_failing_or_dead_worker_is_one_clear_error():
+    from envs.workers import EnvWorkerError
+
+    env = make_host("cheetah-run", [0, 1], workers=2)
+    processes = [w.process for w in env._workers]
+    try:
+        with pytest.raises(EnvWorkerError, match="env worker 0 failed: .*Error"):
+            env.set_state({"envs": [None, None], "obs": np.zeros((2, 17)), "t": np.zeros(2)})
+        env._workers[1].process.kill()
+        env._workers[1].process.wait()
+        with pytest.raises(EnvWorkerError, match="env worker 1 exited"):
+            env.step(np.zeros((2, 6)))
+    finally:
+        env.close()
+    assert all(p.poll() is not None for p in processes)  # close() leaves no worker behind
+
+
 def test_rescale_maps_unit_box_to_bounds():
     low, high = np.array([-0.4, 0.0]), np.array([0.4, 2.0])
     np.testing.assert_allclose(rescale(np.array([-1.0, 1.0]), low, high), [-0.4, 2.0])

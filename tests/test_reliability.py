@@ -63,8 +63,11 @@ def test_killed_mjx_run_resumes_to_the_straight_run(tmp_path):
 def test_host_run_resumes_exactly_and_can_extend(tmp_path):
     straight, parts = tmp_path / "straight", tmp_path / "parts"
     whole = train(load_config(HOST + ["total_steps=50", f"out_dir={straight}"]))
-    train(load_config(HOST + ["total_steps=30", f"out_dir={parts}"]))
-    extended = train(load_config(HOST + ["total_steps=50", "resume=true", f"out_dir={parts}"]))
+    # The parts step their envs in worker processes, two and then one (resumed from the
+    # workers' checkpoint): the same numbers as the straight run's one process.
+    train(load_config(HOST + ["total_steps=30", "env_workers=2", "eval_workers=2", f"out_dir={parts}"]))
+    extended = train(load_config(HOST + ["total_steps=50", "resume=true", "env_workers=1",
+                                         f"out_dir={parts}"]))
     # The summary says where each process's vector steps went, and what evaluating took.
     # Steps 0-18 fill the 20-row warm-up; step 19 is the first to learn. A process's first
     # step compiles the program and is left out.

@@ -141,6 +141,8 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
     (["batch_size=512", "buffer_size=100"], "batch_size=512 is larger than buffer_size=100"),
     (["regime=huge"], "unknown regime 'huge'; choose one of: interactive, sample_efficient, massive"),
     (["kappa_bar_init=1.5"], "kappa_bar_init must lie in (-1, 1)"),
+    (["env=ant", "env_workers=4"], "env_workers=4 steps host envs, but env=ant runs on the mjx backend"),
+    (["env=Hopper-v5", "eval_workers=-1"], "eval_workers must be >= 0, got -1"),
     (["batch_size=abc"], "bad value for batch_size"),
     (["oops"], "expected key=value"),
 ])

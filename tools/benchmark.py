@@ -464,32 +464,39 @@ def bench_compile(env_name: str, envs: int, seeds: int, sets: tuple[str, ...], q
     return rows
 
 
-def bench_loop(env_name: str, seeds: int, quick: bool) -> dict:
+def bench_loop(env_name: str, seeds: int, quick: bool, workers: int = 0, settings: tuple = ()) -> dict:
     """The host path as trained: a short real run (interactive regime: N = 2, UTD 1, one env
     per seed) and where its vector steps went (the summary's ``step_split``: the envs,
     launching the jitted step, waiting for its action), beside the same sizes' jitted step
     timed alone on fixed inputs (``faithful_call``); ``loop_over_alone`` is what the loop adds
-    to the call."""
+    to the call. The run ends with one evaluation of the study cells' size (10 episodes per
+    seed; 2 with ``quick``), timed as ``evaluate_s``. ``workers`` steps the training and the
+    evaluation envs in that many processes each (``env_workers``, ``eval_workers``)."""
     from dea_mjx.config import load_config
     from dea_mjx.runner import train
     from envs import get_task
 
     task = get_task(env_name)
     warmup, total = (300, 1300) if quick else (1000, 6000)
+    episodes = 2 if quick else 10
     with tempfile.TemporaryDirectory() as tmp:
         summary = train(load_config([
             f"env={env_name}", "backend=host", "regime=interactive", f"seeds={seeds}",
-            f"warmup_steps={warmup}", f"total_steps={total}", "eval_every=0", "eval_episodes=1",
-            "buffer_size=100000", "progress=false", "compile_cache=off", f"out_dir={tmp}/run"]))
+            f"warmup_steps={warmup}", f"total_steps={total}", "eval_every=0", f"eval_episodes={episodes}",
+            "buffer_size=100000", "progress=false", "compile_cache=off", f"env_workers={workers}",
+            f"eval_workers={workers}", *settings, f"out_dir={tmp}/run"]))
     calls = 20 if quick else 100  # steps per timed call of the step alone
     call, _ = faithful_call(task.obs_size, task.action_size, 2, 1, seeds, calls)
     _, times = timed(call, 5)
     alone_ms = statistics.median(times) / calls * 1e3
     split = summary["step_split"]["learning"]  # the learning steps, as the call alone is one
     in_loop = split["launch_ms"] + split["wait_ms"]
+    startup = summary["startup"]
     return {"kind": "dea", "mode": "loop", "env": env_name, "ensemble_size": 2, "updates_per_step": 1,
-            "seeds": seeds, "total_steps": total, "warmup_steps": warmup, **split,
+            "seeds": seeds, "env_workers": workers, "total_steps": total, "warmup_steps": warmup, **split,
             "warmup_split": summary["step_split"]["warmup"], "wall_s": summary["wall_s"],
+            "evaluate_s": summary["evaluate_s"], "eval_envs": seeds * episodes,
+            "driver_build_s": startup["driver_ready_s"] - startup["driver_start_s"],
             "call_alone_ms": alone_ms, "loop_over_alone": in_loop / alone_ms,
             "env_steps_per_s_per_seed": 1e3 / (split["env_ms"] + in_loop)}
 
@@ -546,10 +553,13 @@ def main(argv=None) -> int:
                              "and with --envs the massive preset's chunk, SAC rule and DEA), loop (a short real host "
                              "run, interactive regime, --seeds seeds of each --envs task, default "
                              "cheetah-run: ms per learning vector step in the envs, launching the jitted step "
-                             "and waiting for its action, beside that step timed alone)")
+                             "and waiting for its action, beside that step timed alone; then one evaluation of 10 episodes "
+                             "per seed; --workers env processes)")
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a config setting for our preset, pair and compile rows, after the preset's (repeatable)")
+                        help="a config setting for our preset, pair, compile and loop rows, after the preset's (repeatable)")
+    parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
+                        "(env_workers and eval_workers; 0 = the envs in the run's own process)")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
@@ -678,7 +688,8 @@ def main(argv=None) -> int:
     if "loop" in modes:  # the host path as trained, real envs: where a vector step goes
         for name in (args.envs or "cheetah-run").split(","):
             for seeds in [int(x) for x in args.seeds.split(",")]:
-                emit(bench_loop(name, seeds, args.quick))
+                for workers in [int(x) for x in args.workers.split(",")]:
+                    emit(bench_loop(name, seeds, args.quick, workers, tuple(args.set)))
     for ensemble, updates, seeds in faithful if "faithful" in modes else []:
         emit(bench_faithful(11, 3, ensemble, updates, seeds, steps, repeats))
     if "profile" in modes:  # where one update's time goes: the faithful N = 10, UTD 20 update,
