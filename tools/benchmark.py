@@ -480,11 +480,13 @@ def bench_loop(env_name: str, seeds: int, quick: bool, workers: int = 0, setting
     warmup, total = (300, 1300) if quick else (1000, 6000)
     episodes = 2 if quick else 10
     with tempfile.TemporaryDirectory() as tmp:
-        summary = train(load_config([
+        keys = dict(item.split("=", 1) for item in (
             f"env={env_name}", "backend=host", "regime=interactive", f"seeds={seeds}",
             f"warmup_steps={warmup}", f"total_steps={total}", "eval_every=0", f"eval_episodes={episodes}",
             "buffer_size=100000", "progress=false", "compile_cache=off", f"env_workers={workers}",
-            f"eval_workers={workers}", *settings, f"out_dir={tmp}/run"]))
+            f"eval_workers={workers}", *settings))  # a --set replaces the row's own value
+        cfg = load_config([f"{k}={v}" for k, v in keys.items()] + [f"out_dir={tmp}/run"])
+        summary = train(cfg)
     calls = 20 if quick else 100  # steps per timed call of the step alone
     call, _ = faithful_call(task.obs_size, task.action_size, 2, 1, seeds, calls)
     _, times = timed(call, 5)
@@ -493,9 +495,10 @@ def bench_loop(env_name: str, seeds: int, quick: bool, workers: int = 0, setting
     in_loop = split["launch_ms"] + split["wait_ms"]
     startup = summary["startup"]
     return {"kind": "dea", "mode": "loop", "env": env_name, "ensemble_size": 2, "updates_per_step": 1,
-            "seeds": seeds, "env_workers": workers, "total_steps": total, "warmup_steps": warmup, **split,
+            "seeds": seeds, "env_workers": cfg.env_workers, "eval_workers": cfg.eval_workers,
+            "total_steps": cfg.total_steps, "warmup_steps": cfg.warmup_steps, **split,
             "warmup_split": summary["step_split"]["warmup"], "wall_s": summary["wall_s"],
-            "evaluate_s": summary["evaluate_s"], "eval_envs": seeds * episodes,
+            "evaluate_s": summary["evaluate_s"], "eval_envs": seeds * cfg.eval_episodes,
             "driver_build_s": startup["driver_ready_s"] - startup["driver_start_s"],
             "call_alone_ms": alone_ms, "loop_over_alone": in_loop / alone_ms,
             "env_steps_per_s_per_seed": 1e3 / (split["env_ms"] + in_loop)}
