@@ -113,3 +113,22 @@ def test_a_sigterm_cuts_the_running_cell_keeps_it_and_packs_it(tmp_path, monkeyp
     names = tarfile.open(tar).getnames()
     assert "results/cartpole-balance/brax-sac.partial/seed_0/summary.json" in names
     assert "results/cartpole-balance/brax-sac.partial/seed_2/summary.json" not in names
+
+
+@pytest.mark.parametrize("steps", [100_000, 2_000_000, 3_000_000, 25_000])
+def test_a_cell_evaluates_evals_times_the_last_at_its_end(steps):
+    """Six evaluations, evenly spaced, the last at the end: never a sixth a few steps before
+    the end and the end evaluated again."""
+    from dea_mjx.config import load_config
+    from dea_mjx.reliability import due
+    from dea_mjx.runner import log_points
+
+    study = load_tool("study")
+    cell = {"task": "cheetah-run", "algo": "dea", "regime": "interactive", "seeds": 10, "steps": steps,
+            "name": "dea"}
+    keys = [a for a in study.command(cell, "RUN")[3:] if not a.startswith("out_dir=")]
+    cfg = load_config(keys)
+    points = [p for p in log_points(cfg, 0) if p >= cfg.warmup_vector_steps]
+    evals = [p for i, p in enumerate(points)  # the runner's rule: due since the last log point, or the end
+             if p == points[-1] or due(cfg.eval_every, ([0] + points)[i], p)]
+    assert len(evals) == study.EVALS and evals[-1] == steps

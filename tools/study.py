@@ -37,7 +37,7 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-EVALS = 6  # evaluations per cell (plus the one at the end)
+EVALS = 6  # evaluations per cell, the last at the end (the peer's num_evals adds one at step 0)
 STOP = threading.Event()  # set by a SIGTERM: cut the running cell, keep it, run no more
 
 
@@ -109,8 +109,10 @@ def command(cell: dict, run_dir: Path) -> list[str]:
                 "--seeds", str(seeds), "--steps", str(steps), "--num-evals", str(EVALS + 1),
                 "--out", str(run_dir), *(["--set", *sets] if sets else [])]
     keys = {"env": cell["task"], "algo": cell["algo"], "regime": cell.get("regime", ""),
-            "total_steps": steps, "seeds": seeds, "eval_every": steps // EVALS,
-            "log_every": steps // (2 * EVALS), "eval_episodes": 10, "keep": 1}
+            # Rounded up: rounded down, the sixth fell a few steps before the end and the end
+            # was evaluated again (100k steps: at 99,996 and at 100,000), a seventh evaluation.
+            "total_steps": steps, "seeds": seeds, "eval_every": -(-steps // EVALS),
+            "log_every": -(-steps // (2 * EVALS)), "eval_episodes": 10, "keep": 1}
     for item in cell.get("extra") or []:  # the cell's own keys replace the study's defaults
         name, _, value = item.partition("=")
         keys[name] = value
