@@ -132,3 +132,15 @@ def test_a_cell_evaluates_evals_times_the_last_at_its_end(steps):
     evals = [p for i, p in enumerate(points)  # the runner's rule: due since the last log point, or the end
              if p == points[-1] or due(cfg.eval_every, ([0] + points)[i], p)]
     assert len(evals) == study.EVALS and evals[-1] == steps
+
+
+def test_an_attempt_of_the_cell_before_its_keys_changed_is_no_estimate(tmp_path):
+    study = load_tool("study")
+    cell = {"task": "cheetah-run", "algo": "dea", "seeds": 10, "steps": 100, "cost_s": 500, "name": "dea"}
+    partial = tmp_path / "cheetah-run" / "dea.partial"
+    partial.mkdir(parents=True)
+    record = {"cell": cell | {"cost_s": 400}, "wall_s": 569.0, "fraction": 0.5}
+    (partial / "cell.json").write_text(json.dumps(record))
+    assert study.estimate(tmp_path, cell) == 1138.0  # the same cell: its cut attempt, scaled up
+    faster = cell | {"extra": ["eval_workers=8"]}
+    assert study.estimate(tmp_path, faster) == 500.0  # another command: the study's estimate

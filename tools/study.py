@@ -69,13 +69,20 @@ def state(out: Path, cell: dict) -> str:
 
 def estimate(out: Path, cell: dict) -> float:
     """Seconds the whole cell needs: the last attempt's (a cut one scaled up by the share it
-    did), else the study's own estimate."""
+    did), else the study's own estimate. An attempt of the cell as it was before its keys
+    changed (a setting that makes it faster, say) says nothing of it now: the estimate then."""
     for suffix in ("", ".partial"):
         path = cell_dir(out, cell, suffix) / "cell.json"
         if path.exists():
             last = json.loads(path.read_text())
-            return last["wall_s"] / max(last.get("fraction", 1.0), 0.05)
+            if same_cell(last.get("cell", cell), cell):
+                return last["wall_s"] / max(last.get("fraction", 1.0), 0.05)
     return float(cell.get("cost_s", 0))
+
+
+def same_cell(a: dict, b: dict) -> bool:
+    """Whether two cell entries run the same command (their cost estimates aside)."""
+    return {k: v for k, v in a.items() if k != "cost_s"} == {k: v for k, v in b.items() if k != "cost_s"}
 
 
 def needs(out: Path, cell: dict) -> float:

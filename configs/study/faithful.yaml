@@ -7,13 +7,14 @@ cells:
   - {task: Hopper-v5, algo: dea, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 370}
   - {task: Hopper-v5, algo: redq, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 300}
   - {task: Hopper-v5, algo: sac, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 280}
-  # Interactive regime (N = 2, UTD 1), dm_control on CPU MuJoCo, 100k env steps. cost_s from
-  # the DEA cell's cut attempt on an H100 (92% in 569 s: 4.6 ms a vector step while training,
-  # ~14 s an evaluation of 10 episodes per seed): more than the ~570 s a call leaves, so these
-  # wait for a faster host step (the runs' summaries now split a step's time: envs, launch, wait).
-  - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 620,
-     extra: [buffer_size=100000]}
-  - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 620,
-     extra: [buffer_size=100000]}
-  - {task: cheetah-run, algo: sac, regime: interactive, seeds: 10, steps: 100000, cost_s: 620,
-     extra: [buffer_size=100000]}
+  # Interactive regime (N = 2, UTD 1), dm_control on CPU MuJoCo, 100k env steps. The DEA cell's
+  # cut attempt on an H100 (92% in 569 s: 4.6 ms a vector step while training, ~14 s each of
+  # seven evaluations of 10 episodes per seed) put the cell at ~620 s, over the ~570 s a call
+  # leaves. Now six evaluations (tools/study.py) of 100 envs over 8 worker processes: cost_s
+  # is that attempt less ~80 s of evaluation, an estimate until a cell runs.
+  - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
+     extra: [buffer_size=100000, eval_workers=8]}
+  - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
+     extra: [buffer_size=100000, eval_workers=8]}
+  - {task: cheetah-run, algo: sac, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
+     extra: [buffer_size=100000, eval_workers=8]}
