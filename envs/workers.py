@@ -134,8 +134,9 @@ class WorkerVecEnv:
         bounds = np.linspace(0, self.num_envs, min(workers, self.num_envs) + 1).round().astype(int)
         self.slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         sizes = (self.num_envs, self.obs_size, self.action_size)
-        # An unlinked file, mapped here and in every worker: nothing is left to clean up.
-        self._file = tempfile.TemporaryFile()
+        # An unlinked file, mapped here and in every worker: nothing is left to clean up
+        # (in memory where the system has a memory-backed folder for it).
+        self._file = tempfile.TemporaryFile(dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
         self._file.truncate(shared_nbytes(*sizes))
         self._map = mmap.mmap(self._file.fileno(), shared_nbytes(*sizes))
         self._shared = shared_arrays(self._map, *sizes)
