@@ -240,9 +240,8 @@ class HostDriver:
 
     def close(self) -> None:
         """Stops the env worker processes, if any (after the last checkpoint read their envs)."""
-        for env in (self.env, self.eval_env):
-            if hasattr(env, "close"):
-                env.close()
+        self.env.close()
+        self.eval_env.close()
 
 
 DRIVERS: dict[str, type] = {"mjx": MjxDriver, "host": HostDriver}

@@ -158,3 +158,6 @@ class HostVecEnv:
             obs[i] = o
         self._obs = obs
         return EnvStep(obs, next_obs, reward, terminated, truncated)
+
+    def close(self) -> None:
+        pass  # nothing to stop: the envs live in this process (``envs.workers`` has processes)

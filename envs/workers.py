@@ -137,8 +137,9 @@ class WorkerVecEnv:
         # An unlinked file, mapped here and in every worker: nothing is left to clean up
         # (in memory where the system has a memory-backed folder for it).
         self._file = tempfile.TemporaryFile(dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
-        self._file.truncate(shared_nbytes(*sizes))
-        self._map = mmap.mmap(self._file.fileno(), shared_nbytes(*sizes))
+        nbytes = shared_nbytes(*sizes)
+        self._file.truncate(nbytes)
+        self._map = mmap.mmap(self._file.fileno(), nbytes)
         self._shared = shared_arrays(self._map, *sizes)
         lengths = {"episode_length": self.episode_length, "action_repeat": self.action_repeat}
         self._workers: list[_Worker] = []
