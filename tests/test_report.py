@@ -25,6 +25,18 @@ def test_iqm_drops_the_outer_quartiles(report):
     assert report.iqm(np.array([5.0])) == 5.0
 
 
+def test_aulc_weighs_each_evaluation_by_the_steps_it_stands_for(report):
+    even = report.aulc(np.array([100.0, 200.0, 300.0]), np.array([[1.0], [2.0], [6.0]]))
+    assert even == pytest.approx([3.0])  # an even schedule: the plain mean
+    # The end evaluated twice four steps apart (a cadence that does not divide the run) counts
+    # once, not twice; a step-0 evaluation of the untrained policy counts nothing.
+    twice = report.aulc(np.array([0.0, 100.0, 200.0, 296.0, 300.0]),
+                        np.array([[-50.0], [1.0], [2.0], [6.0], [6.0]]))
+    assert twice == pytest.approx([3.0])
+    uneven = report.aulc(np.array([100.0, 400.0]), np.array([[1.0, np.nan], [5.0, 2.0]]))
+    assert uneven == pytest.approx([4.0, 2.0])  # 1 for 100 steps, 5 for 300; a NaN weighs nothing
+
+
 def test_table_variants_and_time_to_peer_final(report, tmp_path):
     base = {"env": "cheetah-run", "seeds": 2, "ensemble_size": 10}
     write_run(tmp_path / "dea", {**base, "algo": "dea"}, [
@@ -122,3 +134,16 @@ def test_a_run_older_than_a_key_is_labelled_with_its_default(report, tmp_path):
         {"env_steps": 100, "time/elapsed": 1.0, "eval/return": 1.0}])
     table = report.summarise([report.read_run(tmp_path / d) for d in ("old", "new")])
     assert [(r["algo"], r["seeds"]) for r in table] == [("dea", 2)]
+
+
+def test_an_unfinished_cell_is_reported_only_when_named(report, tmp_path, capsys):
+    cfg = {"env": "cheetah-run", "seeds": 1}
+    rows = [{"env_steps": 100, "time/elapsed": 1.0, "eval/return": 5.0}]
+    write_run(tmp_path / "cheetah-run" / "dea", {**cfg, "algo": "dea"}, rows)
+    write_run(tmp_path / "cheetah-run" / "brax-sac.partial" / "seed_0", {**cfg, "algo": "brax-sac"}, rows)
+    out = tmp_path / "report"
+    assert report.main([str(tmp_path / "cheetah-run"), "--out", str(out)]) == 0
+    assert "skipped unfinished cell" in capsys.readouterr().out
+    assert "brax-sac" not in (out / "summary.md").read_text()
+    assert report.main([str(tmp_path / "cheetah-run" / "brax-sac.partial"), "--out", str(out)]) == 0
+    assert "brax-sac" in (out / "summary.md").read_text()

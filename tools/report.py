@@ -1,8 +1,9 @@
 """Tables and plots from run outputs: ``python tools/report.py RUN_DIR... --out DIR``.
 
 For each task × algorithm (grouped from each run's config.yaml): final return, IQM across
-seeds with a percentile-bootstrap 95% interval, AULC (mean eval return over the run's
-evaluations after step 0, the area under the learning curve normalised by its length), and
+seeds with a percentile-bootstrap 95% interval, AULC (the area under the learning curve
+over env steps, normalised by its length: each evaluation stands for the steps since the one
+before, so an untrained step-0 point counts nothing and runs on other schedules compare), and
 average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max
 band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
 disagreement over training.
@@ -96,6 +97,21 @@ def bootstrap_ci(x: np.ndarray, stat=iqm, reps: int = 2000, seed: int = 0) -> tu
     return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
 
 
+def aulc(steps: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Per seed, the mean eval return weighted by the env steps each evaluation stands for
+    (those since the evaluation before it). On an even schedule that is the plain mean; a
+    step-0 evaluation (Brax makes one, we do not) weighs nothing, and an end evaluated twice a
+    few steps apart (an eval cadence that does not divide the run) counts once, not twice.
+    A run evaluated only at step 0 falls back to that value."""
+    weights = np.diff(steps, prepend=0.0)
+    if weights.sum() <= 0:
+        weights = np.ones_like(steps)
+    weights = np.where(np.isfinite(values), weights[:, None], 0.0)
+    total = weights.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, np.nansum(values * weights, axis=0) / total, np.nan)
+
+
 def eval_times(run: dict) -> tuple[np.ndarray, np.ndarray]:
     """(wall seconds since the run's start, mean eval return over its seeds) per eval point."""
     rows = [r for r in run["rows"] if r.get("eval/return") is not None and "time/elapsed" in r]
@@ -126,10 +142,7 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
             if len(steps) == 0:
                 continue
             finals.extend(values[-1])
-            # Over evaluations after training began: a run that also evaluates its untrained
-            # policy at step 0 (Brax does; ours does not) is averaged over the same points.
-            trained = values[steps > 0] if (steps > 0).any() else values
-            aulcs.extend(np.nanmean(trained, axis=0))
+            aulcs.extend(aulc(steps, values))
         finals, aulcs = np.asarray(finals), np.asarray(aulcs)
         lo, hi = bootstrap_ci(finals)
         table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),
@@ -246,14 +259,31 @@ def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:
         ax_sum.plot(steps, np.arctanh(clip(bar[:, s])) + np.arctanh(clip(actor[:, s])), color=color, alpha=0.6)
 
 
+def unfinished_cell(run: Path, named: Path) -> Path | None:
+    """The unfinished study cell (``*.partial``) between the folder named on the command line
+    and a run folder under it, or None."""
+    for parent in [run, *run.parents]:
+        if parent == named:
+            return None
+        if parent.name.endswith(".partial"):
+            return parent
+    return None
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run directories (or parents of them)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    run_dirs = sorted({p.parent for d in args.runs for p in d.rglob("metrics.jsonl")})
+    found = {p.parent: d for d in args.runs for p in d.rglob("metrics.jsonl")}
+    # A study cell cut short lives in ``<cell>.partial/`` until it is redone; its seeds are
+    # never mixed with finished cells unless that folder itself is named.
+    cells = {run: unfinished_cell(run, d) for run, d in found.items()}
+    run_dirs = sorted(run for run, cell in cells.items() if cell is None)
+    for cell in sorted({c for c in cells.values() if c is not None}):
+        print(f"skipped unfinished cell {cell} (name the folder itself to report it)")
     if not run_dirs:
-        parser.error(f"no metrics.jsonl under {', '.join(map(str, args.runs))}")
+        parser.error(f"no finished run (metrics.jsonl) under {', '.join(map(str, args.runs))}")
     runs = [read_run(d) for d in run_dirs]
     label_variants(runs)
     args.out.mkdir(parents=True, exist_ok=True)
