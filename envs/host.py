@@ -135,6 +135,18 @@ class HostVecEnv:
             env.set_state(s)
         self._obs, self._t = state["obs"].copy(), state["t"].copy()
 
+    @staticmethod
+    def merge_states(states: list[dict]) -> dict:
+        """The state of one vector env of all the envs of ``states`` (shards, in order)."""
+        return {"envs": [env for s in states for env in s["envs"]],
+                "obs": np.concatenate([s["obs"] for s in states]),
+                "t": np.concatenate([s["t"] for s in states])}
+
+    @staticmethod
+    def split_state(state: dict, shards: list[slice]) -> list[dict]:
+        """``state`` cut into the states of the vector envs of ``shards`` (merge_states' inverse)."""
+        return [{"envs": state["envs"][s], "obs": state["obs"][s], "t": state["t"][s]} for s in shards]
+
     def step(self, action: np.ndarray) -> EnvStep:
         action = np.asarray(action, np.float64)
         n = self.num_envs

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs.host import HostVecEnv
 from envs.types import EnvStep
 
 COMMANDS = ("reset", "get_state", "set_state")  # a step is the one-byte message STEP
@@ -184,14 +185,10 @@ class WorkerVecEnv:
     def get_state(self) -> dict:
         """The same state as one ``HostVecEnv`` of every env holds (checkpoints do not depend
         on the number of workers)."""
-        states = self._each("get_state")
-        return {"envs": [env for s in states for env in s["envs"]],
-                "obs": np.concatenate([s["obs"] for s in states]),
-                "t": np.concatenate([s["t"] for s in states])}
+        return HostVecEnv.merge_states(self._each("get_state"))
 
     def set_state(self, state: dict) -> None:
-        self._each("set_state", [{"envs": state["envs"][s], "obs": state["obs"][s], "t": state["t"][s]}
-                                 for s in self.slices])
+        self._each("set_state", HostVecEnv.split_state(state, self.slices))
 
     def close(self) -> None:
         for w in getattr(self, "_workers", []):
@@ -218,8 +215,6 @@ def _answer(env, rows: dict, message: bytes) -> bytes | None:
 def _serve(conn: Connection, shared_fd: int) -> None:
     """A worker's loop: build its shard's envs, then answer commands until told to close or
     until the parent is gone."""
-    from envs.host import HostVecEnv
-
     try:
         task, seeds, lengths, (first, last), num_envs = pickle.loads(conn.recv_bytes())
         sizes = (num_envs, task.obs_size, task.action_size)
