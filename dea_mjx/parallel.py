@@ -132,11 +132,7 @@ class Spread:
         mapped = map_seeds(fn, self.local_seeds, seeded, shared, squeeze)
         if self.mesh is None:
             return mapped
-        body = mapped
-        if self.data:
-            def body(*args):  # each device sees [1, seeds, ...]: drop and restore that axis
-                args = [jax.tree.map(lambda x: x[0], a) for a in args[:seeded]] + list(args[seeded:])
-                return jax.tree.map(lambda x: x[None], mapped(*args))
+        body = _without_device_axis(mapped, seeded) if self.data else mapped
         return jax.shard_map(body, mesh=self.mesh, in_specs=(P(AXIS),) * seeded + (P(),) * shared,
                              out_specs=P(AXIS), check_vma=False)
 
@@ -169,3 +165,12 @@ class Spread:
     def describe(self) -> dict:
         return {"devices": self.devices, "device_strategy": "data" if self.data else "seeds",
                 "device_kind": jax.devices()[0].device_kind}
+
+
+def _without_device_axis(fn: Callable, seeded: int) -> Callable:
+    """Under ``data`` each device sees its seeded arguments as ``[1, seeds, ...]``: ``fn`` runs
+    on ``[seeds, ...]`` and its outputs get the device axis back."""
+    def body(*args):
+        args = [jax.tree.map(lambda x: x[0], a) for a in args[:seeded]] + list(args[seeded:])
+        return jax.tree.map(lambda x: x[None], fn(*args))
+    return body

@@ -23,7 +23,7 @@ import pickle
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from importlib import metadata
+from importlib import metadata, util
 from pathlib import Path
 from typing import Any, Callable
 
@@ -176,11 +176,7 @@ def _read_cached(path: Path, tree_path: Path):
 
 def _can_serialize() -> bool:
     """Exported programs serialize through flatbuffers; without it only the XLA cache is used."""
-    try:
-        import flatbuffers  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return util.find_spec("flatbuffers") is not None
 
 
 class Programs:
