@@ -6,7 +6,6 @@ With no arguments it runs the embedded default: a short DEA run on ``cartpole-ba
 
 from __future__ import annotations
 
-import logging
 import sys
 import warnings
 
@@ -20,14 +19,11 @@ QUIET = (r"Brax System, piplines and environments are not actively being maintai
 
 
 def quiet_upstream() -> None:
+    from envs import quiet_compiler_notices
+
     for message in QUIET:
         warnings.filterwarnings("ignore", message=message)
-
-    class NoTotalMass(logging.Filter):  # absl: MuJoCo's deprecated `settotalmass` compiler flag
-        def filter(self, record):
-            return "settotalmass" not in record.getMessage()
-
-    logging.getLogger("absl").addFilter(NoTotalMass())
+    quiet_compiler_notices()
 
 
 def describe_return(value) -> str:

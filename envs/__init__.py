@@ -6,12 +6,30 @@
     env = make_host("Hopper-v5", seeds=range(40), workers=4)  # the same, in 4 processes
 """
 
+import logging
+
 from envs.mjx import MjxVecEnv
 from envs.types import EnvStep
 from envs.tasks import BACKENDS, TASKS, Task, TaskError, get_task, resolve_backend, table
 
 __all__ = ["BACKENDS", "TASKS", "EnvStep", "MjxVecEnv", "Task", "TaskError", "get_task",
-           "host_vec_env", "make_host", "make_mjx", "resolve_backend", "table"]
+           "host_vec_env", "make_host", "make_mjx", "quiet_compiler_notices", "resolve_backend",
+           "table"]
+
+
+class _NoTotalMass(logging.Filter):
+    def filter(self, record):
+        return "settotalmass" not in record.getMessage()
+
+
+def quiet_compiler_notices() -> None:
+    """MuJoCo 4 warns, through absl, at every compile of a model that sets the deprecated
+    ``settotalmass`` compiler flag (dm_control's cheetah does): once per env, in every process
+    that builds envs, a hundred lines for an evaluation in worker processes. Nothing a user of
+    this project can act on, so each such process drops it."""
+    absl = logging.getLogger("absl")
+    if not any(isinstance(f, _NoTotalMass) for f in absl.filters):
+        absl.addFilter(_NoTotalMass())
 
 
 def make_mjx(name: str, num_envs: int, episode_length: int | None = None,

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs import quiet_compiler_notices
 from envs.host import HostVecEnv
 from envs.types import EnvStep
 
@@ -240,4 +241,5 @@ def _serve(conn: Connection, shared_fd: int) -> None:
 if __name__ == "__main__":
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when a worker stops
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    quiet_compiler_notices()
     _serve(Connection(int(sys.argv[1])), int(sys.argv[2]))

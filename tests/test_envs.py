@@ -126,6 +126,21 @@ def test_a_failing_or_dead_worker_is_one_clear_error():
     assert all(p.poll() is not None for p in processes)  # close() leaves no worker behind
 
 
+def test_worker_processes_drop_mujocos_settotalmass_notice(capfd):
+    """dm_control's cheetah sets MuJoCo 4's deprecated ``settotalmass``: each compile of it logs
+    a warning, once per env. The CLI drops it in its own process; worker processes must too,
+    or an evaluation over workers prints a hundred of them."""
+    from envs import quiet_compiler_notices
+
+    quiet_compiler_notices()  # as the CLI does in its process: what is left comes from workers
+    env = make_host("cheetah-run", [0, 1, 2], workers=2)
+    try:
+        env.reset()
+    finally:
+        env.close()
+    assert "settotalmass" not in capfd.readouterr().err
+
+
 def test_rescale_maps_unit_box_to_bounds():
     low, high = np.array([-0.4, 0.0]), np.array([0.4, 2.0])
     np.testing.assert_allclose(rescale(np.array([-1.0, 1.0]), low, high), [-0.4, 2.0])
