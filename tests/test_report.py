@@ -147,3 +147,22 @@ def test_an_unfinished_cell_is_reported_only_when_named(report, tmp_path, capsys
     assert "brax-sac" not in (out / "summary.md").read_text()
     assert report.main([str(tmp_path / "cheetah-run" / "brax-sac.partial"), "--out", str(out)]) == 0
     assert "brax-sac" in (out / "summary.md").read_text()
+
+
+def test_the_table_names_the_card_each_cell_ran_on(report, tmp_path):
+    """Cells of one study may run on different cards or a CPU: the card stands beside the wall
+    seconds, from cell.json (the peer's in the folder above its seeds), else the run's summary;
+    a run that says neither shows a dash."""
+    rows = [{"env_steps": 100, "time/elapsed": 1.0, "eval/return": 5.0}]
+    cfg = {"env": "cheetah-run", "seeds": 1}
+    write_run(tmp_path / "dea", {**cfg, "algo": "dea"}, rows)
+    (tmp_path / "dea" / "cell.json").write_text(json.dumps({"card": "NVIDIA H100 80GB HBM3"}))
+    write_run(tmp_path / "brax-sac" / "seed_0", {**cfg, "algo": "brax-sac"}, rows)
+    (tmp_path / "brax-sac" / "cell.json").write_text(json.dumps({"card": "cpu"}))
+    write_run(tmp_path / "sac", {**cfg, "algo": "sac"}, rows)
+    (tmp_path / "sac" / "summary.json").write_text(json.dumps({"device_kind": "cpu"}))
+    write_run(tmp_path / "redq", {**cfg, "algo": "redq"}, rows)
+    table = report.summarise([report.read_run(tmp_path / d) for d in ("dea", "brax-sac/seed_0", "sac", "redq")])
+    assert {r["algo"]: r["card"] for r in table} == {"dea": "H100 80GB HBM3", "brax-sac": "cpu",
+                                                     "sac": "cpu", "redq": "—"}
+    assert "| 5 | H100 80GB HBM3 | 1 |" in report.markdown(table, {})

@@ -24,7 +24,21 @@ import yaml
 def read_run(run_dir: Path) -> dict:
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
-    return {"dir": run_dir, "cfg": cfg, "rows": rows}
+    return {"dir": run_dir, "cfg": cfg, "rows": rows, "card": card_of(run_dir)}
+
+
+def card_of(run_dir: Path) -> str | None:
+    """The card a run ran on: its study cell's ``cell.json`` (in the run's folder, or its parent
+    for the peer's seed folders), else the device its ``summary.json`` names; None when neither
+    says. A study's cells may run on different cards (or a CPU), and their wall seconds mean
+    nothing side by side without it."""
+    for path, key in ((run_dir / "cell.json", "card"), (run_dir.parent / "cell.json", "card"),
+                      (run_dir / "summary.json", "device_kind")):
+        if path.exists():
+            card = json.loads(path.read_text()).get(key)
+            if card:
+                return card.removeprefix("NVIDIA ")
+    return None
 
 
 # Config keys that make two runs of one env and algorithm different experiments: where they
@@ -149,6 +163,7 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
                       "final": float(np.nanmean(finals)) if finals.size else float("nan"),
                       "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
                       "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
+                      "card": ", ".join(sorted({r["card"] for r in members if r.get("card")})) or "—",
                       "wall_s": float(np.median([e[-1] for e in (eval_times(r)[0] for r in members)
                                                  if e.size] or [np.nan]))})
     for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
@@ -182,12 +197,12 @@ def number(x: float) -> str:
 
 
 def markdown(table: list[dict], ranks: dict) -> str:
-    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | wall s | s to peer final |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | card | wall s | s to peer final |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in table:
         interval = "—" if r["seeds"] < 2 else f"[{number(r['iqm_lo'])}, {number(r['iqm_hi'])}]"
         lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {number(r['final'])} | "
-                     f"{number(r['iqm'])} {interval} | {number(r['aulc'])} | "
+                     f"{number(r['iqm'])} {interval} | {number(r['aulc'])} | {r['card']} | "
                      f"{number(r['wall_s'])} | {number(r['s_to_peer_final'])} |")
     if ranks:
         lines += ["", "| algo | avg rank final | avg rank IQM | avg rank AULC |", "|---|---|---|---|"]
