@@ -104,18 +104,23 @@ class MetricsLogger:
         if self._progress is not None:
             self._progress.update(self._task, completed=step, sps=sps, ret=self._last_eval)
         elif self._lines:
-            self.say(self.progress_line(step, record.get("time/sps", 0.0)))
+            self.say(self.progress_line(step, record.get("time/sps", 0.0),
+                                        bool(record.get("time/learning", True))))
 
-    def progress_line(self, step: int, sps: float) -> str:
+    def progress_line(self, step: int, sps: float, learning: bool = True) -> str:
         """``[elapsed] steps/total (pct) sps ETA eval`` — the ETA from the rate since the first
-        log point, so compilation does not inflate it."""
+        log point, so compilation does not inflate it, and since the last point of the warm-up,
+        whose random steps without updates run many times faster than learning does."""
         now = time.time()
-        if self._first_step is None:
+        if self._first_step is None or not learning:
             self._first_step = (now, step)
         t_first, s_first = self._first_step
         rate = (step - s_first) / (now - t_first) if step > s_first and now > t_first else sps
         left = max(self.total_steps - step, 0)
-        eta = _clock(left / rate) if rate > 0 else "?"
+        if not learning:
+            eta = "? (warm-up)"
+        else:
+            eta = _clock(left / rate) if rate > 0 else "?"
         pct = 100.0 * step / max(self.total_steps, 1)
         return (f"[{_clock(now - self._start)}] {step:,}/{self.total_steps:,} ({pct:.0f}%) "
                 f"{sps:,.0f} sps ETA {eta} eval {self._last_eval}")

@@ -131,6 +131,22 @@ def test_progress_lines_and_the_compile_heartbeat_in_a_log(tmp_path):
     assert "Traceback" not in proc.stderr and "not actively being maintained" not in proc.stderr
 
 
+def test_the_eta_counts_from_the_end_of_the_warm_up(tmp_path, monkeypatch):
+    """Warm-up steps (random actions, no updates) run many times faster than learning: a log
+    point inside it says so instead of an ETA, and the next one's ETA is the learning rate's."""
+    from types import SimpleNamespace
+
+    import dea_mjx.logger as logger
+
+    clock = iter([0.0, 10.0, 110.0])  # the logger's start, the warm-up's end, one log point later
+    monkeypatch.setattr(logger, "time", SimpleNamespace(time=lambda: next(clock)))
+    log = logger.MetricsLogger(tmp_path, total_steps=10_000, seeds=1, progress=False)
+    assert log.progress_line(5_000, 500.0, learning=False).endswith("500 sps ETA ? (warm-up) eval -")
+    line = log.progress_line(6_000, 10.0)  # 1,000 steps in 100 s: 4,000 left take 400 s
+    log.close()
+    assert "ETA 6:40 " in line, line
+
+
 def test_tensorboard_and_playground_leave_an_installed_pytorch_unimported(tmp_path):
     # tensorboardX and Playground import PyTorch where it is installed (seconds of every start
     # on a GPU machine that has it); a stand-in torch that leaves a mark shows if it was.
