@@ -35,10 +35,12 @@ normalize_obs: false
 reward_scale: 1.0
 episode_length: 0
 action_repeat: 0
-eval_every: 16666
+env_workers: 0
+eval_workers: 8
+eval_every: 16667
 eval_episodes: 10
-log_every: 8333
-out_dir: docs/results/faithful/cheetah-run/dea.partial
+log_every: 8334
+out_dir: docs/results/faithful/cheetah-run/dea
 progress: true
 compile_cache: 'on'
 checkpoint_every: 0
@@ -50,8 +52,8 @@ derived:
   replay_ratio: 256.0
   vector_steps: 100000
   total_updates: 95001
-  platform: gpu
+  platform: cpu
   critic_members: vmap
   devices: 1
   device_strategy: seeds
-  device_kind: NVIDIA H100 80GB HBM3
+  device_kind: cpu
