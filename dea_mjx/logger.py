@@ -114,13 +114,12 @@ class MetricsLogger:
         now = time.time()
         if self._first_step is None or not learning:
             self._first_step = (now, step)
-        t_first, s_first = self._first_step
-        rate = (step - s_first) / (now - t_first) if step > s_first and now > t_first else sps
-        left = max(self.total_steps - step, 0)
-        if not learning:
-            eta = "? (warm-up)"
+        if learning:
+            t_first, s_first = self._first_step
+            rate = (step - s_first) / (now - t_first) if step > s_first and now > t_first else sps
+            eta = _clock(max(self.total_steps - step, 0) / rate) if rate > 0 else "?"
         else:
-            eta = _clock(left / rate) if rate > 0 else "?"
+            eta = "? (warm-up)"
         pct = 100.0 * step / max(self.total_steps, 1)
         return (f"[{_clock(now - self._start)}] {step:,}/{self.total_steps:,} ({pct:.0f}%) "
                 f"{sps:,.0f} sps ETA {eta} eval {self._last_eval}")
