@@ -147,3 +147,16 @@ def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trac
            event(9, 4, "ThunkExecutor::Execute", 9.0), event(9, 3, "ynn_fusion.1", 7.0)]
     table = benchmark.kernel_table(cpu, updates=1)
     assert table["busy_us_per_update"] == 4.0 and [k["name"] for k in table["top"]] == ["ynn_fusion.1"]
+
+
+@pytest.mark.parametrize("tool", ["benchmark", "brax_peer"])
+def test_the_measuring_tools_drop_the_notices_the_cli_drops(tool):
+    """Both tools build cheetah-run in their own process (the loop rows, the peer's Playground
+    env): without the CLI's filters each compile of it logs MuJoCo's ``settotalmass`` warning."""
+    import logging
+
+    absl = logging.getLogger("absl")
+    absl.filters = [f for f in absl.filters if type(f).__name__ != "_NoTotalMass"]
+    with pytest.raises(SystemExit):
+        load_tool(tool).main(["--help"])
+    assert any(type(f).__name__ == "_NoTotalMass" for f in absl.filters)

@@ -534,6 +534,9 @@ def markdown(results: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
+    from dea_mjx.run import quiet_upstream
+
+    quiet_upstream()  # the notices the training CLI drops would fill the rows' logs here too
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="CPU-sized: 2-8 envs, short chunks")
     parser.add_argument("--envs", help="comma list of tasks (default ant,cheetah-run,humanoid-run; "

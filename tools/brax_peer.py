@@ -84,7 +84,10 @@ def train_seed(task, cfg: dict, seed: int, out: Path) -> dict:
 
 
 def main(argv=None) -> int:
+    from dea_mjx.run import quiet_upstream
     from envs import get_task
+
+    quiet_upstream()  # as the training CLI does: upstream notices a user cannot act on
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", required=True)
