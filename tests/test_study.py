@@ -3,6 +3,7 @@ a cell cut short is kept apart as partial (never read as a result) and redone ne
 
 import json
 import os
+import shutil
 import signal
 import tarfile
 import threading
@@ -144,3 +145,57 @@ def test_an_attempt_of_the_cell_before_its_keys_changed_is_no_estimate(tmp_path)
     assert study.estimate(tmp_path, cell) == 1138.0  # the same cell: its cut attempt, scaled up
     faster = cell | {"extra": ["eval_workers=8"]}
     assert study.estimate(tmp_path, faster) == 500.0  # another command: the study's estimate
+
+
+def fake_cell(root, cell, state, fraction=1.0, ran_in=None):
+    """A cell folder as ``run_cell`` leaves one, written by hand."""
+    study = load_tool("study")
+    folder = study.cell_dir(root, cell, "" if state == "done" else ".partial")
+    (folder / "checkpoints").mkdir(parents=True)
+    where = ran_in or str(folder)
+    (folder / "config.yaml").write_text(f"algo: {cell['algo']}\nout_dir: {where}\n")
+    (folder / "summary.json").write_text(json.dumps({"out_dir": where}) + "\n")
+    (folder / "metrics.jsonl").write_text(json.dumps({"env_steps": 1}) + "\n")
+    (folder / "cell.json").write_text(json.dumps({"cell": cell, "state": state, "fraction": fraction,
+                                                  "card": "cpu", "wall_s": 1.0}) + "\n")
+    return folder
+
+
+def test_cells_run_elsewhere_are_imported_where_they_add_and_pointed_at_their_new_folder(tmp_path):
+    study = load_tool("study")
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(json.dumps({"name": "tiny", "cells": [
+        {"task": "cartpole-balance", "algo": algo, "seeds": 1, "steps": 96} for algo in ("dea", "sac", "redq")]}))
+    dea, sac, redq = study.load_study(str(spec))[1]
+    src, out = tmp_path / "away", tmp_path / "results"
+    fake_cell(src, dea, "done", ran_in="runs/away/cartpole-balance/dea")
+    fake_cell(src, sac, "partial", fraction=0.3)
+    fake_cell(out, sac, "partial", fraction=0.6)  # got further: kept
+    fake_cell(src, redq, "done")
+    kept = fake_cell(out, redq, "done")  # a finished cell here is never replaced
+    (kept / "metrics.jsonl").write_text("mine\n")
+    tar = tmp_path / "cells.tgz"
+    study.pack(src, tar)
+    assert study.main([str(spec), "--out", str(out), "--import", str(tar)]) == 0
+    assert [study.state(out, c) for c in (dea, sac, redq)] == ["done", "partial", "done"]
+    assert (kept / "metrics.jsonl").read_text() == "mine\n"
+    assert json.loads((out / "cartpole-balance/sac.partial/cell.json").read_text())["fraction"] == 0.6
+    moved = out / "cartpole-balance/dea"
+    assert not (moved / "checkpoints").exists()
+    for name in ("config.yaml", "summary.json"):
+        text = (moved / name).read_text()
+        assert "runs/away" not in text and str(moved) in text
+    # A finished cell replaces a partial one; a cell that ran with other keys is not taken.
+    fake_cell(src, sac, "done")
+    changed = dict(dea, steps=192)
+    fake_cell(tmp_path / "other", changed, "done")
+    (out / "cartpole-balance/dea" / "cell.json").unlink()
+    study.main([str(spec), "--out", str(out), "--import", str(src)])
+    assert study.state(out, sac) == "done" and not (out / "cartpole-balance/sac.partial").exists()
+    study.main([str(spec), "--out", str(out), "--only", "cartpole-balance/dea", "--import", str(src)])
+    assert study.state(out, dea) == "done"
+    shutil.rmtree(out / "cartpole-balance/dea")
+    study.main([str(spec), "--out", str(out), "--import", str(tmp_path / "other")])
+    assert study.state(out, dea) == "todo"
+    with pytest.raises(SystemExit, match="neither a results folder nor a tar"):
+        study.main([str(spec), "--out", str(out), "--import", str(tmp_path / "nothing.tgz")])

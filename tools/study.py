@@ -18,6 +18,12 @@ run, so a cut peer cell keeps the seeds it finished and the next call trains onl
 cell, so a call that is cut still hands back what it finished. A SIGTERM (what ``timeout`` and
 most schedulers send first) cuts the running cell as its deadline would: it is kept as partial
 and packed, and the study exits with 143.
+
+``--import SRC`` brings cells run elsewhere into the study's results: SRC is another results root
+(``--out`` of a run on another machine) or a call's ``--tar``. A finished cell replaces a
+partial one, a partial one is taken only where none is finished and it got further, a finished
+cell here is never replaced, and each imported run's files are pointed at the folder it now
+lies in.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import signal
 import subprocess
 import sys
 import tarfile
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -222,6 +229,63 @@ def pack(out: Path, tar_path: Path) -> None:
     tmp.replace(tar_path)
 
 
+def unpacked(src: Path, scratch: Path) -> Path:
+    """The results root in SRC: the folder itself, or the one top folder of a ``--tar``."""
+    if src.is_dir():
+        return src
+    if not (src.is_file() and tarfile.is_tarfile(src)):
+        raise SystemExit(f"error: --import {src}: neither a results folder nor a tar of one")
+    with tarfile.open(src) as tar:
+        tar.extractall(scratch, filter="data")
+    tops = [p for p in scratch.iterdir() if p.is_dir()]
+    return tops[0] if len(tops) == 1 else scratch
+
+
+def ran_in(run: Path) -> str | None:
+    """The folder a run was written in, as its config names it (the peer's name none)."""
+    config = run / "config.yaml"
+    if config.exists():
+        return (yaml.safe_load(config.read_text()) or {}).get("out_dir")
+    return None
+
+
+def import_cells(out: Path, cells: list[dict], src: Path) -> int:
+    """The study's cells found in SRC, copied into OUT where they add to what is there."""
+    taken = 0
+    with tempfile.TemporaryDirectory() as scratch:
+        root = unpacked(src, Path(scratch))
+        for cell in cells:
+            label = f"{cell['task']}/{cell['name']}"
+            found = next((cell_dir(root, cell, s) for s in ("", ".partial")
+                          if (cell_dir(root, cell, s) / "cell.json").exists()), None)
+            if found is None:
+                continue
+            record = json.loads((found / "cell.json").read_text())
+            if not same_cell(record.get("cell", cell), cell):
+                print(f"study: skip {label} from {src}: it ran as {record.get('cell')}, the study "
+                      f"now says {cell}", flush=True)
+                continue
+            here = state(out, cell)
+            partial = found.name.endswith(".partial")
+            if here == "done" or (partial and here == "partial" and record.get("fraction", 0)
+                                  <= json.loads((cell_dir(out, cell, ".partial") / "cell.json")
+                                                .read_text()).get("fraction", 0)):
+                print(f"study: skip {label} from {src}: the one here is {here} and kept", flush=True)
+                continue
+            target = cell_dir(out, cell, ".partial" if partial else "")
+            shutil.rmtree(target, ignore_errors=True)
+            shutil.copytree(found, target, ignore=shutil.ignore_patterns("checkpoints", "tb", "*.msgpack"))
+            old = ran_in(target)
+            if old:
+                repoint(target, Path(old))
+            if not partial:
+                shutil.rmtree(cell_dir(out, cell, ".partial"), ignore_errors=True)
+            print(f"study: imported {label} ({record.get('state')}, {record.get('card')}, "
+                  f"{record.get('wall_s')} s) from {src}", flush=True)
+            taken += 1
+    return taken
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study")
@@ -232,13 +296,17 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="results root (default docs/results/<study>)")
     parser.add_argument("--only", default="", help="comma list of task/name cells to consider")
     parser.add_argument("--tar", type=Path, help="pack the cells into this file after every cell")
+    parser.add_argument("--import", dest="src", type=Path,
+                        help="take the cells of another results root or a --tar into this study's")
     args = parser.parse_args(argv)
     name, cells = load_study(args.study)
     out = args.out or ROOT / "docs" / "results" / name
     if args.only:
         wanted = set(args.only.split(","))
         cells = [c for c in cells if f"{c['task']}/{c['name']}" in wanted]
-    if args.list or not (args.next or args.all):
+    if args.src:
+        print(f"study: {import_cells(out, cells, args.src)} cell(s) imported into {out}", flush=True)
+    if args.list or args.src or not (args.next or args.all):
         for cell in cells:
             print(f"{state(out, cell):8} {cell['task']}/{cell['name']:<14} seeds={cell['seeds']} "
                   f"steps={cell['steps']:,} ~{estimate(out, cell):.0f} s")
