@@ -12,7 +12,8 @@ cells:
   # seven evaluations of 10 episodes per seed) put the cell at ~620 s, over the ~570 s a call
   # leaves. Now six evaluations (tools/study.py) of 100 envs over 8 worker processes: cost_s
   # is that attempt less ~80 s of evaluation, an estimate until a cell runs.
-  # The DEA cell ran whole on a 2-core CPU instead (8,499 s) when no device machine started.
+  # The DEA and SAC cells ran whole on a 2-core CPU instead (8,499 s, 7,115 s) when no device
+  # machine started.
   - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
      extra: [buffer_size=100000, eval_workers=8]}
   - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
