@@ -249,6 +249,12 @@ def ran_in(run: Path) -> str | None:
     return None
 
 
+def fraction(cell_folder: Path) -> float:
+    """The share of its steps a cell's attempt reached, as its record says (0 without one)."""
+    path = cell_folder / "cell.json"
+    return json.loads(path.read_text()).get("fraction", 0.0) if path.exists() else 0.0
+
+
 def import_cells(out: Path, cells: list[dict], src: Path) -> int:
     """The study's cells found in SRC, copied into OUT where they add to what is there."""
     taken = 0
@@ -267,9 +273,8 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
                 continue
             here = state(out, cell)
             partial = found.name.endswith(".partial")
-            if here == "done" or (partial and here == "partial" and record.get("fraction", 0)
-                                  <= json.loads((cell_dir(out, cell, ".partial") / "cell.json")
-                                                .read_text()).get("fraction", 0)):
+            if here == "done" or (partial and here == "partial"
+                                  and record.get("fraction", 0) <= fraction(cell_dir(out, cell, ".partial"))):
                 print(f"study: skip {label} from {src}: the one here is {here} and kept", flush=True)
                 continue
             target = cell_dir(out, cell, ".partial" if partial else "")
