@@ -273,8 +273,8 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
                 continue
             here = state(out, cell)
             partial = found.name.endswith(".partial")
-            if here == "done" or (partial and here == "partial"
-                                  and record.get("fraction", 0) <= fraction(cell_dir(out, cell, ".partial"))):
+            further = fraction(found) > fraction(cell_dir(out, cell, ".partial"))
+            if here == "done" or (partial and here == "partial" and not further):
                 print(f"study: skip {label} from {src}: the one here is {here} and kept", flush=True)
                 continue
             target = cell_dir(out, cell, ".partial" if partial else "")
