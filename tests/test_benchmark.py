@@ -160,3 +160,26 @@ def test_the_measuring_tools_drop_the_notices_the_cli_drops(tool):
     with pytest.raises(SystemExit):
         load_tool(tool).main(["--help"])
     assert any(type(f).__name__ == "_NoTotalMass" for f in absl.filters)
+
+
+def test_the_offline_runner_runs_commands_in_turn_inside_its_budget(tmp_path):
+    """``tools/offline_run.sh`` on a machine without wheel folders: ``{left}`` becomes the
+    seconds left less the margin, each command's log lands in ``$OUT``, and a command that
+    would start with under 30 s left is skipped, so the last results are never cut mid-write."""
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    (tmp_path / "tools").mkdir()
+    shutil.copy(Path(__file__).parents[1] / "tools" / "offline_run.sh", tmp_path / "tools")
+    out = tmp_path / "out"
+    out.mkdir()
+    done = subprocess.run(
+        ["bash", "tools/offline_run.sh", "36", "echo {left} > $OUT/left.txt", "sleep 7; exit 3", "touch $OUT/late"],
+        cwd=tmp_path, env=os.environ | {"OUT": str(out)}, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert 14 <= int((out / "left.txt").read_text()) <= 16  # 36 s less the 20 s margin
+    assert "command 2 exit status 3" in done.stdout
+    assert "command 3 not started" in done.stdout and not (out / "late").exists()
+    assert (out / "log_2.txt").exists() and (out / "jax_cache.tgz").exists()
