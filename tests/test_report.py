@@ -166,3 +166,30 @@ def test_the_table_names_the_card_each_cell_ran_on(report, tmp_path):
     assert {r["algo"]: r["card"] for r in table} == {"dea": "H100 80GB HBM3", "brax-sac": "cpu",
                                                      "sac": "cpu", "redq": "—"}
     assert "| 5 | H100 80GB HBM3 | 1 |" in report.markdown(table, {})
+
+
+def test_until_compares_a_cut_cell_with_finished_ones_at_its_budget(report, tmp_path, capsys):
+    """A cell cut at 50 steps beside one that ran 100: ``--until 50`` reads both to 50 steps,
+    so the finished run's final, AULC and wall seconds are those it had there."""
+    cfg = {"env": "cheetah-run", "seeds": 1}
+    write_run(tmp_path / "dea", {**cfg, "algo": "dea"},
+              [{"env_steps": s, "time/elapsed": s / 10, "eval/return": r} for s, r in ((50, 4.0), (100, 8.0))])
+    write_run(tmp_path / "redq.partial", {**cfg, "algo": "redq"},
+              [{"env_steps": 50, "time/elapsed": 7.0, "eval/return": 6.0}])
+    out = tmp_path / "report"
+    assert report.main([str(tmp_path / "dea"), str(tmp_path / "redq.partial"), "--out", str(out),
+                        "--until", "50"]) == 0
+    rows = {r["algo"]: r for r in csv_rows(out / "summary.csv")}
+    assert (float(rows["dea"]["final"]), float(rows["dea"]["aulc"]), float(rows["dea"]["wall_s"])) == (4.0, 4.0, 5.0)
+    assert float(rows["redq"]["final"]) == 6.0
+    assert (out / "summary.md").read_text().startswith("Every run read up to 50 env steps")
+    with pytest.raises(SystemExit):
+        report.main([str(tmp_path / "dea"), "--out", str(out), "--until", "0"])
+    assert "--until must be a positive number of env steps, got 0" in capsys.readouterr().err
+
+
+def csv_rows(path: Path) -> list[dict]:
+    import csv
+
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))

@@ -4,7 +4,9 @@ For each task × algorithm (grouped from each run's config.yaml): final return, 
 seeds with a percentile-bootstrap 95% interval, AULC (the area under the learning curve
 over env steps, normalised by its length: each evaluation stands for the steps since the one
 before, so an untrained step-0 point counts nothing and runs on other schedules compare), and
-average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max
+average ranks per metric as in the paper's Table 3. ``--until STEPS`` reads every run only up
+to that many env steps, so runs of different lengths (a study cell cut short, named by its
+``.partial`` folder, beside finished ones) compare at one budget. Plots: learning curves (mean and min-max
 band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
 disagreement over training.
 """
@@ -25,6 +27,11 @@ def read_run(run_dir: Path) -> dict:
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
     return {"dir": run_dir, "cfg": cfg, "rows": rows, "card": card_of(run_dir)}
+
+
+def until(run: dict, steps: int) -> dict:
+    """The run as it stood at ``steps`` env steps: its metric rows up to there, no later."""
+    return run | {"rows": [r for r in run["rows"] if r["env_steps"] <= steps]}
 
 
 def card_of(run_dir: Path) -> str | None:
@@ -289,7 +296,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run directories (or parents of them)")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--until", type=int, metavar="STEPS",
+                        help="read each run only up to this many env steps (compare at one budget)")
     args = parser.parse_args(argv)
+    if args.until is not None and args.until <= 0:
+        parser.error(f"--until must be a positive number of env steps, got {args.until}")
     found = {p.parent: d for d in args.runs for p in d.rglob("metrics.jsonl")}
     # A study cell cut short lives in ``<cell>.partial/`` until it is redone; its seeds are
     # never mixed with finished cells unless that folder itself is named.
@@ -300,11 +311,15 @@ def main(argv=None) -> int:
     if not run_dirs:
         parser.error(f"no finished run (metrics.jsonl) under {', '.join(map(str, args.runs))}")
     runs = [read_run(d) for d in run_dirs]
+    if args.until is not None:
+        runs = [until(run, args.until) for run in runs]
     label_variants(runs)
     args.out.mkdir(parents=True, exist_ok=True)
     table = summarise(runs)
     ranks = average_ranks(table)
     text = markdown(table, ranks)
+    if args.until is not None:
+        text = f"Every run read up to {args.until:,} env steps (`--until`).\n\n" + text
     (args.out / "summary.md").write_text(text + "\n")
     with open(args.out / "summary.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(table[0]) if table else ["env"])
