@@ -1,0 +1,59 @@
+env: cheetah-run
+backend: host
+algo: redq
+regime: interactive
+parallel_envs: 1
+seeds: 10
+seed: 0
+total_steps: 100000
+warmup_steps: 5000
+updates_per_step: 1
+batch_size: 256
+buffer_size: 100000
+ensemble_size: 2
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: false
+critic_members: auto
+matmul_dtype: float32
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: updated
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: false
+reward_scale: 1.0
+episode_length: 0
+action_repeat: 0
+env_workers: 0
+eval_workers: 8
+eval_every: 16667
+eval_episodes: 10
+log_every: 8334
+out_dir: docs/results/faithful/cheetah-run/redq.partial
+progress: true
+compile_cache: 'on'
+checkpoint_every: 0
+keep: 1
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 256.0
+  vector_steps: 100000
+  total_updates: 95001
+  platform: cpu
+  critic_members: vmap
+  devices: 1
+  device_strategy: seeds
+  device_kind: cpu
