@@ -1,5 +1,6 @@
 """tools/report.py on hand-made runs: IQM, AULC, variants kept apart, time to the peer's final."""
 
+import csv
 import json
 from pathlib import Path
 
@@ -189,7 +190,5 @@ def test_until_compares_a_cut_cell_with_finished_ones_at_its_budget(report, tmp_
 
 
 def csv_rows(path: Path) -> list[dict]:
-    import csv
-
     with open(path, newline="") as f:
         return list(csv.DictReader(f))

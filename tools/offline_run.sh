@@ -7,9 +7,9 @@
 # Usage, from the project root:  bash tools/offline_run.sh BUDGET_S "CMD" ["CMD" ...]
 # Each CMD runs in turn with what is left of BUDGET_S; "{left}" in a CMD becomes those seconds
 # (less a margin to write results), and a CMD still running at the end of the budget gets
-# SIGTERM, so that a run checkpoints and writes what it has. With $OUT set, each CMD's log goes
-# to $OUT/log_<i>.txt, and the compilation cache, when small, comes back as $OUT/jax_cache.tgz
-# (unpack it as .jax_cache/ to start the next machine warm).
+# SIGTERM, so that a run checkpoints and writes what it has. Each CMD's log goes to
+# $OUT/log_<i>.txt ($OUT: runs/offline unless set), and the compilation cache, when small, to
+# $OUT/jax_cache.tgz (unpack it as .jax_cache/ to start the next machine warm).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 budget=${1:?usage: bash tools/offline_run.sh BUDGET_S "CMD" ["CMD" ...]}
@@ -47,6 +47,6 @@ for cmd in "$@"; do
   tail -n 5 "$out/log_$i.txt"
 done
 
-if [ -n "${OUT:-}" ] && (( $(du -sm "$JAX_COMPILATION_CACHE_DIR" | cut -f1) < 40 )); then
-  tar -czf "$OUT/jax_cache.tgz" -C "$JAX_COMPILATION_CACHE_DIR" .
+if (( $(du -sm "$JAX_COMPILATION_CACHE_DIR" | cut -f1) < 40 )); then
+  tar -czf "$out/jax_cache.tgz" -C "$JAX_COMPILATION_CACHE_DIR" .
 fi

@@ -4,11 +4,11 @@ For each task × algorithm (grouped from each run's config.yaml): final return, 
 seeds with a percentile-bootstrap 95% interval, AULC (the area under the learning curve
 over env steps, normalised by its length: each evaluation stands for the steps since the one
 before, so an untrained step-0 point counts nothing and runs on other schedules compare), and
-average ranks per metric as in the paper's Table 3. ``--until STEPS`` reads every run only up
-to that many env steps, so runs of different lengths (a study cell cut short, named by its
-``.partial`` folder, beside finished ones) compare at one budget. Plots: learning curves (mean and min-max
+average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max
 band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
-disagreement over training.
+disagreement over training. ``--until STEPS`` reads every run only up to that many env steps,
+so runs of different lengths (a study cell cut short, named by its ``.partial`` folder, beside
+finished ones) compare at one budget.
 """
 
 from __future__ import annotations
