@@ -1,5 +1,6 @@
 """tools/study.py: cells run in order under one budget; a finished cell is kept with its record,
-a cell cut short is kept apart as partial (never read as a result) and redone next time."""
+a cell cut short is kept apart as partial (never read as a result) and redone next time, or
+continued from its checkpoint where the cell writes them."""
 
 import json
 import os
@@ -43,6 +44,46 @@ def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
     names = tarfile.open(tar).getnames()
     assert "results/cartpole-balance/dea/metrics.jsonl" in names
     assert "results/cartpole-balance/sac.partial/cell.json" in names
+
+
+@pytest.mark.slow
+def test_a_cut_cell_that_checkpoints_resumes_to_the_uncut_result(tmp_path, monkeypatch):
+    """A cell with ``checkpoint_every`` cut mid-run goes on from its checkpoint next time, and
+    ends with the metrics of the same cell run uncut (a resume is exact)."""
+    study = load_tool("study")
+    spec = tmp_path / "ckpt.yaml"
+    spec.write_text(json.dumps({"name": "ckpt", "cells": [
+        {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 1920, "cost_s": 1,
+         "extra": [*SMALL, "checkpoint_every=160"]}]}))
+    cell = study.load_study(str(spec))[1][0]
+    straight, out = tmp_path / "straight", tmp_path / "results"
+    assert study.main([str(spec), "--next", "--budget", "600", "--out", str(straight)]) == 0
+    running = study.cell_dir(out, cell, ".running")
+    wait_until = study.wait_until
+
+    def cut_after_a_checkpoint(proc, deadline):  # the deadline, as soon as one is on disk
+        while proc.poll() is None and not study.checkpointed(running):
+            time.sleep(0.01)
+        return None if proc.poll() is None else proc.returncode
+
+    monkeypatch.setattr(study, "wait_until", cut_after_a_checkpoint)
+    assert study.main([str(spec), "--next", "--budget", "600", "--out", str(out)]) == 0
+    partial = study.cell_dir(out, cell, ".partial")
+    assert study.state(out, cell) == "partial" and study.resumable(out, cell)
+    assert study.needs(out, cell) < study.estimate(out, cell)  # only the share after the checkpoint
+    monkeypatch.setattr(study, "wait_until", wait_until)
+    assert study.main([str(spec), "--next", "--budget", "600", "--out", str(out)]) == 0
+    assert study.state(out, cell) == "done" and not partial.exists()
+    done = study.cell_dir(out, cell)
+    rows = lambda run: [{k: v for k, v in json.loads(line).items() if not k.startswith("time/")}
+                        for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert rows(done) == rows(study.cell_dir(straight, cell))
+    record = json.loads((done / "cell.json").read_text())
+    first, second = record["calls"]
+    assert first["checkpoint_env_steps"] >= 160 and first["exit_code"] == -signal.SIGKILL
+    assert second["exit_code"] == 0 and "resume=true" not in record["command"]
+    assert record["wall_s"] == pytest.approx(first["wall_s"] + second["wall_s"], abs=0.2)
+    assert not (done / "checkpoints").exists() and ".running" not in (done / "config.yaml").read_text()
 
 
 FAKE_PEER = """

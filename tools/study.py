@@ -12,7 +12,8 @@ cell's seconds; the last attempt's wall time replaces it). A cell runs into
 ``<out>/<task>/<name>.running`` under a deadline; when it finishes it becomes
 ``<out>/<task>/<name>/`` with a ``cell.json`` (command, card, wall time), when it is cut short
 it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as a result)
-and is redone by the next call. The peer's seeds run one after another and each is a whole
+and is redone by the next call, or, where the cell checkpoints (``checkpoint_every`` in its
+``extra``) and the attempt left a checkpoint, continued from it. The peer's seeds run one after another and each is a whole
 run, so a cut peer cell keeps the seeds it finished and the next call trains only the rest
 (its ``cell.json`` then lists every call). ``--tar FILE`` packs the study's cells into FILE after every
 cell, so a call that is cut still hands back what it finished. A SIGTERM (what ``timeout`` and
@@ -95,10 +96,36 @@ def same_cell(a: dict, b: dict) -> bool:
 def needs(out: Path, cell: dict) -> float:
     """Seconds a call must have for the cell to be worth starting: all of it, except for the
     peer, whose seeds run one after another and each finished one is kept (``carry_seeds``):
-    one seed's share then makes progress."""
-    if cell["algo"] != "brax-sac":
-        return estimate(out, cell)
-    return estimate(out, cell) / int(cell["seeds"])
+    one seed's share then makes progress; and for a cut attempt with a checkpoint, which is
+    resumed (``resumable``): the share after its checkpoint."""
+    if cell["algo"] == "brax-sac":
+        return estimate(out, cell) / int(cell["seeds"])
+    if resumable(out, cell):
+        partial = cell_dir(out, cell, ".partial")
+        return estimate(out, cell) * (1 - checkpointed(partial) / int(cell["steps"]))
+    return estimate(out, cell)
+
+
+def checkpointed(run_dir: Path) -> int:
+    """Env steps per seed of a run's latest checkpoint (0 without one)."""
+    return max((int(p.name) for p in (run_dir / "checkpoints").glob("*") if p.name.isdigit()), default=0)
+
+
+def resumable(out: Path, cell: dict) -> bool:
+    """Whether the cell's cut attempt left a checkpoint of the same cell (a cell with
+    ``checkpoint_every`` among its keys writes one at its log points): the next attempt then
+    continues from it, which computes what an uncut run does (a resume is exact), instead of
+    starting over. The checkpoints stay in the attempt's own results root: ``--tar`` and
+    ``--import`` carry light files only, so a cell resumes where it ran."""
+    partial = cell_dir(out, cell, ".partial")
+    if cell["algo"] == "brax-sac" or not (partial / "cell.json").exists() or not checkpointed(partial):
+        return False
+    return same_cell(json.loads((partial / "cell.json").read_text()).get("cell", cell), cell)
+
+
+def calls(record: dict) -> list[dict]:
+    """The calls an attempt's record took: its ``calls`` list, or the one call it was."""
+    return record.get("calls", [{k: record[k] for k in ("card", "wall_s", "exit_code", "date")}])
 
 
 def carry_seeds(out: Path, cell: dict, running: Path) -> list[dict]:
@@ -111,8 +138,20 @@ def carry_seeds(out: Path, cell: dict, running: Path) -> list[dict]:
     for seed in sorted(partial.glob("seed_*")):
         if (seed / "summary.json").exists():
             shutil.copytree(seed, running / seed.name)
-    last = json.loads((partial / "cell.json").read_text())
-    return last.get("calls", [{k: last[k] for k in ("card", "wall_s", "exit_code", "date")}])
+    return calls(json.loads((partial / "cell.json").read_text()))
+
+
+def resume_from(out: Path, cell: dict, running: Path) -> list[dict]:
+    """A resumable cell's cut attempt copied into the new attempt's folder, which goes on from
+    its checkpoint. The partial stays until the new attempt ends, so a study killed outright
+    loses nothing. Returns the earlier attempts' records, each with the env steps it left."""
+    partial = cell_dir(out, cell, ".partial")
+    shutil.copytree(partial, running)
+    (running / "cell.json").unlink()
+    record = json.loads((partial / "cell.json").read_text())
+    earlier = calls(record)
+    earlier[-1].setdefault("checkpoint_env_steps", checkpointed(partial))
+    return earlier
 
 
 def command(cell: dict, run_dir: Path) -> list[str]:
@@ -160,13 +199,18 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     """Runs one cell until it finishes or the deadline; returns its new state."""
     running = cell_dir(out, cell, ".running")
     shutil.rmtree(running, ignore_errors=True)
-    running.mkdir(parents=True)
-    earlier = carry_seeds(out, cell, running)
-    cmd = command(cell, running)
-    print(f"study: {cell['task']}/{cell['name']} ({deadline - time.time():.0f} s left): {' '.join(cmd[1:])}",
+    resume = resumable(out, cell)
+    if resume:
+        earlier = resume_from(out, cell, running)
+    else:
+        running.mkdir(parents=True)
+        earlier = carry_seeds(out, cell, running)
+    cmd = command(cell, running)  # the cell's command, as its record gives it
+    launch = cmd + (["resume=true"] if resume else [])
+    print(f"study: {cell['task']}/{cell['name']} ({deadline - time.time():.0f} s left): {' '.join(launch[1:])}",
           flush=True)
     start = time.time()
-    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
+    proc = subprocess.Popen(launch, cwd=ROOT, start_new_session=True)
     code = wait_until(proc, max(deadline, start + 1))
     if code is None:  # cut: the metrics on disk are kept, marked partial
         os.killpg(proc.pid, signal.SIGKILL)
@@ -178,7 +222,7 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     record = {"cell": cell, "command": " ".join(cmd[1:]).replace(str(running), "<cell>"), **this,
               "fraction": 1.0 if finished else reached(running, cell),
               "state": "done" if finished else "partial"}
-    if earlier:  # a peer cell over several calls: its wall time is theirs together
+    if earlier:  # a cell over several calls (the peer's, a resumed one): its wall time is theirs together
         record |= {"calls": [*earlier, this], "wall_s": round(sum(c["wall_s"] for c in [*earlier, this]), 1)}
     (running / "cell.json").write_text(json.dumps(record, indent=1) + "\n")
     if finished:  # the record is config, metrics, summary: heavy outputs go

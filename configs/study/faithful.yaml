@@ -16,7 +16,9 @@ cells:
   # machine started. The REDQ cell was cut at 50% (8,187 s) on a 2-core CPU half as fast.
   - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
      extra: [buffer_size=100000, eval_workers=8]}
+  # REDQ checkpoints at every log point, so an attempt cut by its budget (or a session's end)
+  # is resumed from there by the next one rather than redone (tools/study.py).
   - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
-     extra: [buffer_size=100000, eval_workers=8]}
+     extra: [buffer_size=100000, eval_workers=8, checkpoint_every=8334]}
   - {task: cheetah-run, algo: sac, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
      extra: [buffer_size=100000, eval_workers=8]}
