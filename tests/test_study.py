@@ -86,6 +86,42 @@ def test_a_cut_cell_that_checkpoints_resumes_to_the_uncut_result(tmp_path, monke
     assert not (done / "checkpoints").exists() and ".running" not in (done / "config.yaml").read_text()
 
 
+def test_an_attempt_a_killed_study_left_is_settled_as_partial_unless_its_study_lives(tmp_path, capsys):
+    """A study killed outright (its session or machine gone) leaves ``<name>.running`` with no
+    record: the next study keeps it as the cell's partial (metrics, checkpoint: resumable),
+    but never touches an attempt whose study still runs."""
+    import socket
+    import subprocess
+    import sys
+    study = load_tool("study")
+    spec = tmp_path / "s.yaml"
+    spec.write_text(json.dumps({"name": "s", "cells": [
+        {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 100, "cost_s": 1}]}))
+    cell, out = study.load_study(str(spec))[1][0], tmp_path / "results"
+    running = study.cell_dir(out, cell, ".running")
+    (running / "checkpoints" / "50").mkdir(parents=True)
+    (running / "metrics.jsonl").write_text(json.dumps({"env_steps": 50}) + "\n")
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    started = time.time() - 30
+    attempt = {"started": started, "card": "cpu", "date": "2026-12-17", "host": socket.gethostname(),
+               "earlier": []}
+    # Its study lives (this process): left alone, listed as running, and no call starts it again.
+    (running / "attempt.json").write_text(json.dumps(attempt | {"pid": os.getpid()}))
+    assert study.main([str(spec), "--list", "--out", str(out)]) == 0
+    assert capsys.readouterr().out.startswith("running ")
+    assert study.main([str(spec), "--next", "--budget", "60", "--out", str(out)]) == 0
+    assert "another study runs it now" in capsys.readouterr().out
+    assert running.exists() and study.state(out, cell) == "todo"
+    # Its study and run are gone: settled as the partial, from which the next call resumes.
+    (running / "attempt.json").write_text(json.dumps(attempt | {"pid": int(gone), "run_pid": int(gone)}))
+    assert study.main([str(spec), "--list", "--out", str(out)]) == 0
+    assert not running.exists() and study.state(out, cell) == "partial" and study.resumable(out, cell)
+    record = json.loads((study.cell_dir(out, cell, ".partial") / "cell.json").read_text())
+    assert record["exit_code"] is None and record["fraction"] == 0.5 and record["state"] == "partial"
+    assert 25 < record["wall_s"] < 60 and record["card"] == "cpu" and "<cell>" in record["command"]
+
+
 FAKE_PEER = """
 import json, os, sys, time
 from pathlib import Path

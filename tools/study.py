@@ -34,6 +34,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tarfile
@@ -205,20 +206,34 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     else:
         running.mkdir(parents=True)
         earlier = carry_seeds(out, cell, running)
-    cmd = command(cell, running)  # the cell's command, as its record gives it
-    launch = cmd + (["resume=true"] if resume else [])
+    launch = command(cell, running) + (["resume=true"] if resume else [])
     print(f"study: {cell['task']}/{cell['name']} ({deadline - time.time():.0f} s left): {' '.join(launch[1:])}",
           flush=True)
-    start = time.time()
+    # Who runs the attempt, written first: a study killed outright (its machine or session
+    # gone) leaves this behind, and the next study settles the attempt from it (``recover``).
+    attempt = {"started": time.time(), "card": card(), "date": time.strftime("%Y-%m-%d"),
+               "host": socket.gethostname(), "pid": os.getpid(), "earlier": earlier}
+    (running / "attempt.json").write_text(json.dumps(attempt) + "\n")
     proc = subprocess.Popen(launch, cwd=ROOT, start_new_session=True)
-    code = wait_until(proc, max(deadline, start + 1))
+    (running / "attempt.json").write_text(json.dumps(attempt | {"run_pid": proc.pid}) + "\n")
+    code = wait_until(proc, max(deadline, attempt["started"] + 1))
     if code is None:  # cut: the metrics on disk are kept, marked partial
         os.killpg(proc.pid, signal.SIGKILL)
         code = proc.wait()
-    wall = time.time() - start
+    return settle(out, cell, code, time.time())
+
+
+def settle(out: Path, cell: dict, code: int | None, ended: float) -> str:
+    """The attempt in ``<name>.running`` recorded (``cell.json``) and moved: to the cell's own
+    folder when it finished, else to ``<name>.partial``. Returns its state."""
+    running = cell_dir(out, cell, ".running")
+    attempt = json.loads((running / "attempt.json").read_text())
+    (running / "attempt.json").unlink()
+    wall, earlier = ended - attempt["started"], attempt["earlier"]
+    cmd = command(cell, running)  # the cell's command (a resume's ``resume=true`` aside)
     finished = code == 0 and (running / "summary.json").exists() or (
         cell["algo"] == "brax-sac" and code == 0)
-    this = {"card": card(), "wall_s": round(wall, 1), "exit_code": code, "date": time.strftime("%Y-%m-%d")}
+    this = {"card": attempt["card"], "wall_s": round(wall, 1), "exit_code": code, "date": attempt["date"]}
     record = {"cell": cell, "command": " ".join(cmd[1:]).replace(str(running), "<cell>"), **this,
               "fraction": 1.0 if finished else reached(running, cell),
               "state": "done" if finished else "partial"}
@@ -238,6 +253,48 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     print(f"study: {cell['task']}/{cell['name']} {record['state']} in {wall:.0f} s "
           f"({record['fraction']:.0%} of its steps)", flush=True)
     return record["state"]
+
+
+def recover(out: Path, cell: dict) -> bool:
+    """An attempt whose study was killed outright (no cut, no record: the process, its machine
+    or its session went away) settled as a cut one, so its metrics and checkpoint are kept as
+    the cell's partial; its wall time runs to its last metrics row and its exit code is null.
+    An attempt whose study still runs on this host is left alone. Returns whether it settled one."""
+    running = cell_dir(out, cell, ".running")
+    path = running / "attempt.json"
+    if not path.exists():
+        return False
+    if busy(out, cell):
+        return False
+    attempt = json.loads(path.read_text())
+    rows = [*running.glob("metrics.jsonl"), *running.glob("seed_*/metrics.jsonl")]
+    ended = max((p.stat().st_mtime for p in rows), default=attempt["started"])
+    print(f"study: {cell['task']}/{cell['name']}: settling the attempt a killed study left", flush=True)
+    settle(out, cell, None, ended)
+    return True
+
+
+def busy(out: Path, cell: dict) -> bool:
+    """Whether the cell's attempt is running now: its study or its run is alive on this host
+    (or it runs on another host sharing the folder, which this one cannot tell)."""
+    path = cell_dir(out, cell, ".running") / "attempt.json"
+    if not path.exists():
+        return False
+    attempt = json.loads(path.read_text())
+    return attempt.get("host") != socket.gethostname() or any(
+        alive(attempt.get(k)) for k in ("pid", "run_pid"))
+
+
+def alive(pid: int | None) -> bool:
+    if not pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def wait_until(proc: subprocess.Popen, deadline: float) -> int | None:
@@ -353,11 +410,14 @@ def main(argv=None) -> int:
     if args.only:
         wanted = set(args.only.split(","))
         cells = [c for c in cells if f"{c['task']}/{c['name']}" in wanted]
+    for cell in cells:  # an attempt a killed study left is settled before anything reads the cells
+        recover(out, cell)
     if args.src:
         print(f"study: {import_cells(out, cells, args.src)} cell(s) imported into {out}", flush=True)
     if args.list or args.src or not (args.next or args.all):
         for cell in cells:
-            print(f"{state(out, cell):8} {cell['task']}/{cell['name']:<14} seeds={cell['seeds']} "
+            now = "running" if busy(out, cell) else state(out, cell)
+            print(f"{now:8} {cell['task']}/{cell['name']:<14} seeds={cell['seeds']} "
                   f"steps={cell['steps']:,} ~{estimate(out, cell):.0f} s")
         return 0
     deadline = time.time() + args.budget
@@ -376,6 +436,9 @@ def run_cells(out: Path, cells: list[dict], deadline: float, args) -> int:
         if STOP.is_set():
             break
         if state(out, cell) == "done":
+            continue
+        if busy(out, cell):
+            print(f"study: skip {cell['task']}/{cell['name']}: another study runs it now", flush=True)
             continue
         left = deadline - time.time()
         if needs(out, cell) > left:
