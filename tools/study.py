@@ -13,10 +13,12 @@ cell's seconds; the last attempt's wall time replaces it). A cell runs into
 ``<out>/<task>/<name>/`` with a ``cell.json`` (command, card, wall time), when it is cut short
 it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as a result)
 and is redone by the next call, or, where the cell checkpoints (``checkpoint_every`` in its
-``extra``) and the attempt left a checkpoint, continued from it. The peer's seeds run one after another and each is a whole
-run, so a cut peer cell keeps the seeds it finished and the next call trains only the rest
-(its ``cell.json`` then lists every call). ``--tar FILE`` packs the study's cells into FILE after every
-cell, so a call that is cut still hands back what it finished. A SIGTERM (what ``timeout`` and
+``extra``) and the attempt left a checkpoint, continued from it. An attempt whose study was
+killed outright (no cut, no record) is settled as the cell's partial by the next study
+command; one whose study still runs is left alone (``recover``, ``busy``). The peer's seeds
+run one after another and each is a whole run, so a cut peer cell keeps the seeds it finished
+and the next call trains only the rest (its ``cell.json`` then lists every call). ``--tar
+FILE`` packs the study's cells into FILE after every cell, so a call that is cut still hands back what it finished. A SIGTERM (what ``timeout`` and
 most schedulers send first) cuts the running cell as its deadline would: it is kept as partial
 and packed, and the study exits with 143.
 
