@@ -101,21 +101,24 @@ def test_an_attempt_a_killed_study_left_is_settled_as_partial_unless_its_study_l
     running = study.cell_dir(out, cell, ".running")
     (running / "checkpoints" / "50").mkdir(parents=True)
     (running / "metrics.jsonl").write_text(json.dumps({"env_steps": 50}) + "\n")
-    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True).stdout.strip()
     started = time.time() - 30
     attempt = {"started": started, "card": "cpu", "date": "2026-12-17", "host": socket.gethostname(),
                "earlier": []}
-    # Its study lives (this process): left alone, listed as running, and no call starts it again.
-    (running / "attempt.json").write_text(json.dumps(attempt | {"pid": os.getpid()}))
+    # The run a killed study left going (it looks like one to ``is_run``: the name in its argv).
+    orphan = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "dea_mjx.run"],
+                              start_new_session=True)
+    (running / "attempt.json").write_text(json.dumps(attempt | {"run_pid": orphan.pid}))
+    # Its study beats (the record was just touched): left alone, listed as running, not restarted.
     assert study.main([str(spec), "--list", "--out", str(out)]) == 0
     assert capsys.readouterr().out.startswith("running ")
     assert study.main([str(spec), "--next", "--budget", "60", "--out", str(out)]) == 0
     assert "another study runs it now" in capsys.readouterr().out
-    assert running.exists() and study.state(out, cell) == "todo"
-    # Its study and run are gone: settled as the partial, from which the next call resumes.
-    (running / "attempt.json").write_text(json.dumps(attempt | {"pid": int(gone), "run_pid": int(gone)}))
+    assert running.exists() and study.state(out, cell) == "todo" and orphan.poll() is None
+    # Its study fell silent: the orphan run is cut and the attempt settled as the partial,
+    # from which the next call resumes.
+    os.utime(running / "attempt.json", (time.time() - 7 * study.BEAT_S,) * 2)
     assert study.main([str(spec), "--list", "--out", str(out)]) == 0
+    assert orphan.wait(timeout=10) == -signal.SIGKILL
     assert not running.exists() and study.state(out, cell) == "partial" and study.resumable(out, cell)
     record = json.loads((study.cell_dir(out, cell, ".partial") / "cell.json").read_text())
     assert record["exit_code"] is None and record["fraction"] == 0.5 and record["state"] == "partial"

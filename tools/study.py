@@ -18,9 +18,10 @@ killed outright (no cut, no record) is settled as the cell's partial by the next
 command; one whose study still runs is left alone (``recover``, ``busy``). The peer's seeds
 run one after another and each is a whole run, so a cut peer cell keeps the seeds it finished
 and the next call trains only the rest (its ``cell.json`` then lists every call). ``--tar
-FILE`` packs the study's cells into FILE after every cell, so a call that is cut still hands back what it finished. A SIGTERM (what ``timeout`` and
-most schedulers send first) cuts the running cell as its deadline would: it is kept as partial
-and packed, and the study exits with 143.
+FILE`` packs the study's cells into FILE after every cell, so a call that is cut still hands
+back what it finished. A SIGTERM (what ``timeout`` and most schedulers send first) cuts the
+running cell as its deadline would: it is kept as partial and packed, and the study exits
+with 143.
 
 ``--import SRC`` brings cells run elsewhere into the study's results: SRC is another results root
 (``--out`` of a run on another machine) or a call's ``--tar``. A finished cell replaces a
@@ -99,14 +100,22 @@ def same_cell(a: dict, b: dict) -> bool:
 def needs(out: Path, cell: dict) -> float:
     """Seconds a call must have for the cell to be worth starting: all of it, except for the
     peer, whose seeds run one after another and each finished one is kept (``carry_seeds``):
-    one seed's share then makes progress; and for a cut attempt with a checkpoint, which is
-    resumed (``resumable``): the share after its checkpoint."""
+    one seed's share then makes progress; and a cut attempt continued from its checkpoint here
+    (``resumable``), for which one checkpoint interval's share makes progress. A first attempt
+    needs all of it: where it runs (a device call) its checkpoints may not outlive the call."""
     if cell["algo"] == "brax-sac":
         return estimate(out, cell) / int(cell["seeds"])
-    if resumable(out, cell):
-        partial = cell_dir(out, cell, ".partial")
-        return estimate(out, cell) * (1 - checkpointed(partial) / int(cell["steps"]))
-    return estimate(out, cell)
+    if not resumable(out, cell):
+        return estimate(out, cell)
+    steps = int(cell["steps"])
+    left = steps - checkpointed(cell_dir(out, cell, ".partial"))
+    return estimate(out, cell) * min(checkpoint_every(cell) or left, left) / steps
+
+
+def checkpoint_every(cell: dict) -> int:
+    """The cell's ``checkpoint_every`` (env steps per seed; 0 when it does not checkpoint)."""
+    keys = dict(item.partition("=")[::2] for item in cell.get("extra") or [])
+    return int(keys.get("checkpoint_every", 0))
 
 
 def checkpointed(run_dir: Path) -> int:
@@ -214,15 +223,32 @@ def run_cell(out: Path, cell: dict, deadline: float) -> str:
     # Who runs the attempt, written first: a study killed outright (its machine or session
     # gone) leaves this behind, and the next study settles the attempt from it (``recover``).
     attempt = {"started": time.time(), "card": card(), "date": time.strftime("%Y-%m-%d"),
-               "host": socket.gethostname(), "pid": os.getpid(), "earlier": earlier}
+               "host": socket.gethostname(), "earlier": earlier}
     (running / "attempt.json").write_text(json.dumps(attempt) + "\n")
     proc = subprocess.Popen(launch, cwd=ROOT, start_new_session=True)
     (running / "attempt.json").write_text(json.dumps(attempt | {"run_pid": proc.pid}) + "\n")
-    code = wait_until(proc, max(deadline, attempt["started"] + 1))
+    done = threading.Event()
+    threading.Thread(target=heartbeat, args=(running / "attempt.json", done), daemon=True).start()
+    try:
+        code = wait_until(proc, max(deadline, attempt["started"] + 1))
+    finally:
+        done.set()
     if code is None:  # cut: the metrics on disk are kept, marked partial
         os.killpg(proc.pid, signal.SIGKILL)
         code = proc.wait()
     return settle(out, cell, code, time.time())
+
+
+BEAT_S = 10.0  # a running study touches its attempt's record this often; silent for 6x: gone
+
+
+def heartbeat(path: Path, done: threading.Event) -> None:
+    """Touches the attempt's record while its study waits on it: the sign that it still runs."""
+    while not done.wait(BEAT_S):
+        try:
+            os.utime(path)
+        except OSError:
+            return
 
 
 def settle(out: Path, cell: dict, code: int | None, ended: float) -> str:
@@ -261,14 +287,15 @@ def recover(out: Path, cell: dict) -> bool:
     """An attempt whose study was killed outright (no cut, no record: the process, its machine
     or its session went away) settled as a cut one, so its metrics and checkpoint are kept as
     the cell's partial; its wall time runs to its last metrics row and its exit code is null.
-    An attempt whose study still runs on this host is left alone. Returns whether it settled one."""
+    A run the killed study left going on this host is cut first, as its deadline would have.
+    An attempt whose study still runs is left alone. Returns whether it settled one."""
     running = cell_dir(out, cell, ".running")
     path = running / "attempt.json"
-    if not path.exists():
-        return False
-    if busy(out, cell):
+    if not path.exists() or busy(out, cell):
         return False
     attempt = json.loads(path.read_text())
+    if attempt.get("host") == socket.gethostname() and is_run(attempt.get("run_pid")):
+        os.killpg(attempt["run_pid"], signal.SIGKILL)
     rows = [*running.glob("metrics.jsonl"), *running.glob("seed_*/metrics.jsonl")]
     ended = max((p.stat().st_mtime for p in rows), default=attempt["started"])
     print(f"study: {cell['task']}/{cell['name']}: settling the attempt a killed study left", flush=True)
@@ -277,26 +304,20 @@ def recover(out: Path, cell: dict) -> bool:
 
 
 def busy(out: Path, cell: dict) -> bool:
-    """Whether the cell's attempt is running now: its study or its run is alive on this host
-    (or it runs on another host sharing the folder, which this one cannot tell)."""
+    """Whether another study runs the cell's attempt now: it touched the attempt's record
+    within the last six heartbeats (on any host that shares the folder)."""
     path = cell_dir(out, cell, ".running") / "attempt.json"
-    if not path.exists():
-        return False
-    attempt = json.loads(path.read_text())
-    return attempt.get("host") != socket.gethostname() or any(
-        alive(attempt.get(k)) for k in ("pid", "run_pid"))
+    return path.exists() and time.time() - path.stat().st_mtime < 6 * BEAT_S
 
 
-def alive(pid: int | None) -> bool:
-    if not pid:
-        return False
+def is_run(pid: int | None) -> bool:
+    """Whether ``pid`` is a live training run (ours or the peer's), not a process that took its
+    number since."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0") if pid else []
+    except OSError:
         return False
-    except PermissionError:
-        return True
-    return True
+    return any(a in (b"dea_mjx.run", b"tools/brax_peer.py") for a in argv)
 
 
 def wait_until(proc: subprocess.Popen, deadline: float) -> int | None:
