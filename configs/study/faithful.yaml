@@ -13,7 +13,8 @@ cells:
   # leaves. Now six evaluations (tools/study.py) of 100 envs over 8 worker processes: cost_s
   # is that attempt less ~80 s of evaluation, an estimate until a cell runs.
   # The DEA and SAC cells ran whole on a 2-core CPU instead (8,499 s, 7,115 s) when no device
-  # machine started. The REDQ cell was cut at 50% (8,187 s) on a 2-core CPU half as fast.
+  # machine started. The REDQ cell was cut at 50% (8,187 s) on a 2-core CPU half as fast,
+  # then run again, checkpointed, on another as slow.
   - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
      extra: [buffer_size=100000, eval_workers=8]}
   # REDQ checkpoints at every log point, so an attempt cut by its budget (or a session's end)
