@@ -112,10 +112,19 @@ def needs(out: Path, cell: dict) -> float:
     return estimate(out, cell) * min(checkpoint_every(cell) or left, left) / steps
 
 
+def extra_keys(cell: dict) -> dict[str, str]:
+    """The cell's own ``key=value`` settings of our runs (the peer's ``extra`` is a mapping)."""
+    return dict(item.partition("=")[::2] for item in cell.get("extra") or [])
+
+
 def checkpoint_every(cell: dict) -> int:
     """The cell's ``checkpoint_every`` (env steps per seed; 0 when it does not checkpoint)."""
-    keys = dict(item.partition("=")[::2] for item in cell.get("extra") or [])
-    return int(keys.get("checkpoint_every", 0))
+    return int(extra_keys(cell).get("checkpoint_every", 0))
+
+
+def metrics_files(run_dir: Path) -> list[Path]:
+    """A run's metrics: ours in one file, the peer's one per seed."""
+    return [*run_dir.glob("metrics.jsonl"), *run_dir.glob("seed_*/metrics.jsonl")]
 
 
 def checkpointed(run_dir: Path) -> int:
@@ -178,16 +187,14 @@ def command(cell: dict, run_dir: Path) -> list[str]:
             # was evaluated again (100k steps: at 99,996 and at 100,000), a seventh evaluation.
             "total_steps": steps, "seeds": seeds, "eval_every": -(-steps // EVALS),
             "log_every": -(-steps // (2 * EVALS)), "eval_episodes": 10, "keep": 1}
-    for item in cell.get("extra") or []:  # the cell's own keys replace the study's defaults
-        name, _, value = item.partition("=")
-        keys[name] = value
+    keys |= extra_keys(cell)  # the cell's own keys replace the study's defaults
     return [sys.executable, "-m", "dea_mjx.run", *(f"{k}={v}" for k, v in keys.items()),
             f"out_dir={run_dir}"]
 
 
 def reached(run_dir: Path, cell: dict) -> float:
     """The share of the cell's steps its metrics reached (0 when none were written)."""
-    files = list(run_dir.glob("metrics.jsonl")) + list(run_dir.glob("seed_*/metrics.jsonl"))
+    files = metrics_files(run_dir)
     steps = []
     for path in files:
         lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
@@ -296,8 +303,7 @@ def recover(out: Path, cell: dict) -> bool:
     attempt = json.loads(path.read_text())
     if attempt.get("host") == socket.gethostname() and is_run(attempt.get("run_pid")):
         os.killpg(attempt["run_pid"], signal.SIGKILL)
-    rows = [*running.glob("metrics.jsonl"), *running.glob("seed_*/metrics.jsonl")]
-    ended = max((p.stat().st_mtime for p in rows), default=attempt["started"])
+    ended = max((p.stat().st_mtime for p in metrics_files(running)), default=attempt["started"])
     print(f"study: {cell['task']}/{cell['name']}: settling the attempt a killed study left", flush=True)
     settle(out, cell, None, ended)
     return True
