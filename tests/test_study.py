@@ -86,28 +86,35 @@ def test_a_cut_cell_that_checkpoints_resumes_to_the_uncut_result(tmp_path, monke
     assert not (done / "checkpoints").exists() and ".running" not in (done / "config.yaml").read_text()
 
 
-def test_an_attempt_a_killed_study_left_is_settled_as_partial_unless_its_study_lives(tmp_path, capsys):
-    """A study killed outright (its session or machine gone) leaves ``<name>.running`` with no
-    record: the next study keeps it as the cell's partial (metrics, checkpoint: resumable),
-    but never touches an attempt whose study still runs."""
+def left_by_a_killed_study(tmp_path, env_steps: int, started: float, run_pid=None, earlier=()):
+    """A 100-step cell's ``<name>.running`` as a study killed outright leaves it: metrics and a
+    checkpoint at ``env_steps``, the attempt's record and no ``cell.json``. Returns the study
+    module, the spec, the cell, the results root and the attempt's folder."""
     import socket
-    import subprocess
-    import sys
     study = load_tool("study")
     spec = tmp_path / "s.yaml"
     spec.write_text(json.dumps({"name": "s", "cells": [
         {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 100, "cost_s": 1}]}))
     cell, out = study.load_study(str(spec))[1][0], tmp_path / "results"
     running = study.cell_dir(out, cell, ".running")
-    (running / "checkpoints" / "50").mkdir(parents=True)
-    (running / "metrics.jsonl").write_text(json.dumps({"env_steps": 50}) + "\n")
-    started = time.time() - 30
+    (running / "checkpoints" / str(env_steps)).mkdir(parents=True)
+    (running / "metrics.jsonl").write_text(json.dumps({"env_steps": env_steps}) + "\n")
     attempt = {"started": started, "card": "cpu", "date": "2026-12-17", "host": socket.gethostname(),
-               "earlier": []}
+               "earlier": list(earlier), "run_pid": run_pid}
+    (running / "attempt.json").write_text(json.dumps(attempt))
+    return study, spec, cell, out, running
+
+
+def test_an_attempt_a_killed_study_left_is_settled_as_partial_unless_its_study_lives(tmp_path, capsys):
+    """A study killed outright (its session or machine gone) leaves ``<name>.running`` with no
+    record: the next study keeps it as the cell's partial (metrics, checkpoint: resumable),
+    but never touches an attempt whose study still runs."""
+    import subprocess
+    import sys
     # The run a killed study left going (it looks like one to ``is_run``: the name in its argv).
     orphan = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "dea_mjx.run"],
                               start_new_session=True)
-    (running / "attempt.json").write_text(json.dumps(attempt | {"run_pid": orphan.pid}))
+    study, spec, cell, out, running = left_by_a_killed_study(tmp_path, 50, time.time() - 30, orphan.pid)
     # Its study beats (the record was just touched): left alone, listed as running, not restarted.
     assert study.main([str(spec), "--list", "--out", str(out)]) == 0
     assert capsys.readouterr().out.startswith("running ")
@@ -123,6 +130,27 @@ def test_an_attempt_a_killed_study_left_is_settled_as_partial_unless_its_study_l
     record = json.loads((study.cell_dir(out, cell, ".partial") / "cell.json").read_text())
     assert record["exit_code"] is None and record["fraction"] == 0.5 and record["state"] == "partial"
     assert 25 < record["wall_s"] < 60 and record["card"] == "cpu" and "<cell>" in record["command"]
+
+
+def test_an_attempt_whose_run_went_on_to_its_end_after_its_study_was_killed_is_finished(tmp_path):
+    """A study killed outright while its run goes on: the run ends cleanly on its own (its
+    summary, written last, is the sign), so the next study settles the attempt as finished,
+    not as a partial to redo, with its exit code null and its wall time to that summary."""
+    started = time.time() - 40
+    cut = {"card": "cpu", "wall_s": 100.0, "exit_code": -9, "date": "2026-12-16"}
+    study, spec, cell, out, running = left_by_a_killed_study(tmp_path, 100, started, earlier=[cut])
+    (running / "summary.json").write_text(json.dumps({"out_dir": str(running)}) + "\n")
+    os.utime(running / "attempt.json", (time.time() - 7 * study.BEAT_S,) * 2)
+    os.utime(running / "metrics.jsonl", (started + 29,) * 2)
+    os.utime(running / "summary.json", (started + 30,) * 2)
+    assert study.main([str(spec), "--list", "--out", str(out)]) == 0
+    done = study.cell_dir(out, cell, "")
+    assert not running.exists() and study.state(out, cell) == "done"
+    record = json.loads((done / "cell.json").read_text())
+    assert record["state"] == "done" and record["fraction"] == 1.0 and record["exit_code"] is None
+    assert [c["exit_code"] for c in record["calls"]] == [-9, None]
+    assert record["wall_s"] == pytest.approx(130.0, abs=1.0) and not (done / "checkpoints").exists()
+    assert ".running" not in (done / "summary.json").read_text()
 
 
 FAKE_PEER = """

@@ -15,7 +15,8 @@ it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as 
 and is redone by the next call, or, where the cell checkpoints (``checkpoint_every`` in its
 ``extra``) and the attempt left a checkpoint, continued from it. An attempt whose study was
 killed outright (no cut, no record) is settled as the cell's partial by the next study
-command; one whose study still runs is left alone (``recover``, ``busy``). The peer's seeds
+command, or as finished where its run went on to its end; one whose study still runs is left
+alone (``recover``, ``busy``). The peer's seeds
 run one after another and each is a whole run, so a cut peer cell keeps the seeds it finished
 and the next call trains only the rest (its ``cell.json`` then lists every call). ``--tar
 FILE`` packs the study's cells into FILE after every cell, so a call that is cut still hands
@@ -266,7 +267,9 @@ def settle(out: Path, cell: dict, code: int | None, ended: float) -> str:
     (running / "attempt.json").unlink()
     wall, earlier = ended - attempt["started"], attempt["earlier"]
     cmd = command(cell, running)  # the cell's command (a resume's ``resume=true`` aside)
-    finished = code == 0 and (running / "summary.json").exists() or (
+    # Our run writes its summary last, on a clean end only; so an attempt ``recover`` settles
+    # (exit code unknown) whose run went on to its end after the study went away is finished.
+    finished = code in (0, None) and (running / "summary.json").exists() or (
         cell["algo"] == "brax-sac" and code == 0)
     this = {"card": attempt["card"], "wall_s": round(wall, 1), "exit_code": code, "date": attempt["date"]}
     record = {"cell": cell, "command": " ".join(cmd[1:]).replace(str(running), "<cell>"), **this,
@@ -294,8 +297,9 @@ def recover(out: Path, cell: dict) -> bool:
     """An attempt whose study was killed outright (no cut, no record: the process, its machine
     or its session went away) settled as a cut one, so its metrics and checkpoint are kept as
     the cell's partial; its wall time runs to its last metrics row and its exit code is null.
-    A run the killed study left going on this host is cut first, as its deadline would have.
-    An attempt whose study still runs is left alone. Returns whether it settled one."""
+    A run the killed study left going on this host is cut first, as its deadline would have;
+    one that went on to its end (its summary written) is settled as finished. An attempt
+    whose study still runs is left alone. Returns whether it settled one."""
     running = cell_dir(out, cell, ".running")
     path = running / "attempt.json"
     if not path.exists() or busy(out, cell):
@@ -303,7 +307,8 @@ def recover(out: Path, cell: dict) -> bool:
     attempt = json.loads(path.read_text())
     if attempt.get("host") == socket.gethostname() and is_run(attempt.get("run_pid")):
         os.killpg(attempt["run_pid"], signal.SIGKILL)
-    ended = max((p.stat().st_mtime for p in metrics_files(running)), default=attempt["started"])
+    last = [*metrics_files(running), *running.glob("summary.json")]
+    ended = max((p.stat().st_mtime for p in last), default=attempt["started"])
     print(f"study: {cell['task']}/{cell['name']}: settling the attempt a killed study left", flush=True)
     settle(out, cell, None, ended)
     return True
