@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -53,6 +55,7 @@ class MetricsLogger:
         self._start = time.time()
         self._first_step = None  # (time, env_steps) of the first log point: the ETA's base
         self._last_eval = "-"
+        self.what = "starting"  # the status (``status``)
         if progress and sys.stderr.isatty():
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -78,10 +81,21 @@ class MetricsLogger:
 
     def status(self, what: str) -> None:
         """What the run is doing now, said by the heartbeat when it takes long."""
+        self.what = what
         if self._heartbeat is not None:
             self._heartbeat.what = what
         if self._progress is not None:
             self._progress.update(self._task, description=what.split(" (")[0])
+
+    @contextlib.contextmanager
+    def doing(self, what: str) -> Iterator[None]:
+        """``what`` as the status while the block runs, then the status it replaced."""
+        before = self.what
+        self.status(what)
+        try:
+            yield
+        finally:
+            self.status(before)
 
     def log(self, record: dict) -> None:
         if self.seeds == 1:  # one seed: plain scalars, not one-element lists

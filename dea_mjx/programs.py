@@ -16,6 +16,7 @@ compilation are timed apart and a cache hit is seen. Two caches under ``cache_di
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -25,7 +26,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from importlib import metadata, util
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, ContextManager
 
 import jax
 
@@ -185,21 +186,25 @@ class Programs:
     With a ``lowered`` folder and a config ``fingerprint``, ``compile_flat`` also reuses
     lowered programs (module docstring)."""
 
-    def __init__(self, on_compile: Callable[[str], None] | None = None,
+    def __init__(self, compiling: Callable[[str], ContextManager] | None = None,
                  lowered: Path | None = None, fingerprint: str | None = None, started: float | None = None):
         self.records: dict[str, dict] = {}
         self._started = started  # time.time() of the run's start: records say when each began
-        self._on_compile = on_compile or (lambda name: None)
+        # Entered while a program compiles (the run's status says so, then what it said before:
+        # a chunk compiled at its first call then runs under its own status, not "compiling").
+        self._compiling = compiling or (lambda name: contextlib.nullcontext())
         self._lowered = lowered if fingerprint and _can_serialize() else None
         self._fingerprint = fingerprint
         self._pool: ThreadPoolExecutor | None = None  # for programs compiled in the background
         self._pending: list = []
 
     def compile(self, name: str, jitted, *args, quiet: bool = False) -> Any:
-        if not quiet:
-            self._on_compile(name)
-        start = time.perf_counter()
-        return self._finish(name, start, jitted.lower(*args))
+        with self._status(name, quiet):
+            start = time.perf_counter()
+            return self._finish(name, start, jitted.lower(*args))
+
+    def _status(self, name: str, quiet: bool) -> ContextManager:
+        return contextlib.nullcontext() if quiet else self._compiling(name)
 
     def _finish(self, name: str, start: float, lowered, **extra) -> Any:
         """XLA-compiles ``lowered`` (lowering began at ``start``) and records the program."""
@@ -248,7 +253,7 @@ class Programs:
         (and read from) the ``lowered`` cache. Exported programs keep only built-in pytrees, so
         the program works on flat leaves and the output's structure is kept beside it (a
         pickled treedef: with it a hit traces nothing, not even to learn what ``fn`` returns).
-        ``donate_state`` donates the first argument's buffers; ``quiet`` skips ``on_compile``
+        ``donate_state`` donates the first argument's buffers; ``quiet`` skips ``compiling``
         (a program compiled in the background is not what the run is doing)."""
         if self._lowered is None or jax.device_count() > 1:
             return self.compile(name, jax.jit(fn, donate_argnums=0 if donate_state else ()), *args,
@@ -263,22 +268,21 @@ class Programs:
             return out_leaves
 
         donate = tuple(range(jax.tree.structure(args[0]).num_leaves)) if donate_state else ()
-        if not quiet:
-            self._on_compile(name)
-        start = time.perf_counter()
-        path = self._lowered / f"{name}-{self._key(name, args)}.bin"
-        tree_path = path.with_suffix(".tree")
-        cached = _read_cached(path, tree_path)
-        from_cache = cached is not None
-        if from_cache:
-            exported, out_tree = cached
-        else:
-            exported = export.export(jax.jit(flat, donate_argnums=donate))(*leaves)
-            out_tree = traced["tree"]
-            _store(tree_path, _pickled(out_tree))
-            _store(path, exported.serialize())
-        lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
-        compiled = self._finish(name, start, lowered, lowered_from_cache=from_cache)
+        with self._status(name, quiet):
+            start = time.perf_counter()
+            path = self._lowered / f"{name}-{self._key(name, args)}.bin"
+            tree_path = path.with_suffix(".tree")
+            cached = _read_cached(path, tree_path)
+            from_cache = cached is not None
+            if from_cache:
+                exported, out_tree = cached
+            else:
+                exported = export.export(jax.jit(flat, donate_argnums=donate))(*leaves)
+                out_tree = traced["tree"]
+                _store(tree_path, _pickled(out_tree))
+                _store(path, exported.serialize())
+            lowered = jax.jit(exported.call, donate_argnums=donate).lower(*leaves)
+            compiled = self._finish(name, start, lowered, lowered_from_cache=from_cache)
         return lambda *call_args: jax.tree.unflatten(out_tree, compiled(*jax.tree.leaves(call_args)))
 
     def _key(self, name: str, args) -> str:

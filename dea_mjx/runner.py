@@ -146,7 +146,7 @@ def train(cfg: Config) -> dict:
         logger.say(line)
     if meta:
         logger.say(f"resuming {out} from env_steps {meta['env_steps']:,}")
-    programs = Programs(on_compile=lambda name: logger.status(f"compiling the {name} program"),
+    programs = Programs(compiling=lambda name: logger.doing(f"compiling the {name} program"),
                         lowered=cache / "lowered" if cache else None,
                         fingerprint=fingerprint(cfg) if cache else None, started=started)
     driver = None

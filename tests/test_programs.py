@@ -36,3 +36,28 @@ def test_a_background_compile_that_fails_fails_its_call_not_the_summary():
     assert "evaluate" not in programs.summary()["programs"]  # the summary comes, without it
     with pytest.raises(ValueError, match="no such program"):
         program(jnp.ones(3))
+
+
+@pytest.mark.parametrize("exported", [False, True])
+def test_the_status_says_compiling_only_while_a_program_compiles(tmp_path, exported):
+    """A chunk compiled at its first call (a resumed run's first chunk runs for minutes) then
+    runs under the status it found, not under "compiling the step program"."""
+    from dea_mjx.logger import MetricsLogger
+
+    logger = MetricsLogger(tmp_path, total_steps=10, seeds=1, progress=False)
+    traced_under = []
+
+    def step(x):
+        traced_under.append(logger.what)  # tracing is part of the compile
+        return x + 1
+
+    programs = Programs(compiling=lambda name: logger.doing(f"compiling the {name} program"),
+                        lowered=tmp_path / "lowered" if exported else None,
+                        fingerprint="test" if exported else None)
+    program = programs.lazy_flat("step", step) if exported else programs.lazy("step", jax.jit(step))
+    logger.status("training")
+    np.testing.assert_allclose(program(jnp.ones(3)), 2.0)
+    try:
+        assert traced_under == ["compiling the step program"] and logger.what == "training"
+    finally:
+        logger.close()
