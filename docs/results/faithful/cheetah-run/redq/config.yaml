@@ -40,12 +40,12 @@ eval_workers: 8
 eval_every: 16667
 eval_episodes: 10
 log_every: 8334
-out_dir: docs/results/faithful/cheetah-run/redq.partial
+out_dir: docs/results/faithful/cheetah-run/redq
 progress: true
 compile_cache: 'on'
-checkpoint_every: 0
+checkpoint_every: 8334
 keep: 1
-resume: false
+resume: true
 devices: 0
 device_strategy: seeds
 derived:
