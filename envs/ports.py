@@ -239,6 +239,11 @@ class GymnasiumPort(_Port):
 
     # -- the env ---------------------------------------------------------------------------
     def reset(self, key) -> PortState:
+        return self._state_from(*self.reset_qpos_qvel(key))
+
+    def reset_qpos_qvel(self, key):
+        """Gymnasium's reset noise around the initial pose (apart from ``reset`` so that its
+        law can be checked without compiling MuJoCo's forward pass)."""
         k_pos, k_vel = jax.random.split(key)
         s = self.terms.reset_noise
         qpos = self.init_qpos + jax.random.uniform(k_pos, (self.nq,), minval=-s, maxval=s)
@@ -246,7 +251,7 @@ class GymnasiumPort(_Port):
             qvel = s * jax.random.normal(k_vel, (self.nv,))
         else:
             qvel = jax.random.uniform(k_vel, (self.nv,), minval=-s, maxval=s)
-        return self._state_from(qpos, qvel)
+        return qpos, qvel
 
     def step(self, state: PortState, action) -> PortState:
         ctrl = self.ctrl(action)

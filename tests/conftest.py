@@ -5,6 +5,11 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# The tests compile far more than they compute: LLVM's lowest optimisation level cuts XLA's CPU
+# compile time by about a fifth (a default-set subset: 264 s -> 215 s on a 2-core CPU). It
+# changes machine code, not what a program computes, and the CLI runs the tests start inherit it.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

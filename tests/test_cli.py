@@ -3,6 +3,7 @@ extension, bad out_dirs and keys, progress in a log, help, and the compilation c
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -119,12 +120,19 @@ def test_help_gives_every_key_one_line_of_meaning_from_the_schema():
         assert len(line.split()) >= 3, line  # name, default, meaning
 
 
-def test_progress_lines_and_the_compile_heartbeat_in_a_log(tmp_path):
-    # An empty cache: with the shared one every program loads in well under the 2 s heartbeat.
-    proc = cli(*merged(TINY, ["progress=true", "total_steps=128", f"out_dir={tmp_path}",
-                              f"compile_cache={tmp_path / 'cache'}"]),
-               env={"DEA_MJX_QUIET_S": "2"})
+@pytest.fixture(scope="module")
+def cold_run(tmp_path_factory):
+    """One run on an empty cache (with the shared one every program loads in well under the
+    2 s heartbeat): its log, its folder and the cache it filled, for the tests below."""
+    root = tmp_path_factory.mktemp("cold")
+    args = merged(TINY, ["progress=true", "total_steps=128", f"compile_cache={root / 'cache'}"])
+    proc = cli(*args, f"out_dir={root / 'first'}", env={"DEA_MJX_QUIET_S": "2"})
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return args, proc, root
+
+
+def test_progress_lines_and_the_compile_heartbeat_in_a_log(cold_run):
+    _, proc, _ = cold_run
     lines = proc.stderr.splitlines()
     assert any("128/128 (100%)" in line and " sps ETA " in line and "eval" in line for line in lines)
     assert any("still compiling the" in line for line in lines)  # said while nothing else printed
@@ -167,10 +175,9 @@ def test_tensorboard_and_playground_leave_an_installed_pytorch_unimported(tmp_pa
     assert (tmp_path / "imported").exists()  # by the test's own import after the logger's
 
 
-def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
-    args = merged(TINY, ["total_steps=96", f"compile_cache={tmp_path / 'cache'}"])
-    first, second = tmp_path / "first", tmp_path / "second"
-    assert cli(*args, f"out_dir={first}").returncode == 0
+def test_a_second_identical_run_loads_every_program_from_the_cache(cold_run, tmp_path):
+    args, _, root = cold_run
+    first, second = root / "first", tmp_path / "second"
     assert cli(*args, f"out_dir={second}").returncode == 0
     cold = json.loads((first / "summary.json").read_text())["compile"]
     warm = json.loads((second / "summary.json").read_text())["compile"]
@@ -180,13 +187,26 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(tmp_path):
     cold_rows, warm_rows = (read_metrics(d / "metrics.jsonl") for d in (first, second))
     strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]  # noqa: E731
     assert strip(cold_rows) == strip(warm_rows)  # a reused program computes the same run
-    assert warm["cache_dir"] == str(tmp_path / "cache")
+    assert warm["cache_dir"] == str(root / "cache")
     assert sum(p["compile_s"] for p in warm["programs"].values()) < sum(
         p["compile_s"] for p in cold["programs"].values())
     startup = json.loads((second / "summary.json").read_text())["startup"]
     assert list(startup) == ["device_ready_s", "driver_start_s", "driver_ready_s", "first_chunk_done_s",
                              "first_learning_log_s"]
     assert list(startup.values()) == sorted(startup.values())  # a timeline, in the order it ran
+
+
+def test_a_damaged_lowered_cache_entry_is_lowered_again(cold_run, tmp_path):
+    args, _, root = cold_run
+    cache = tmp_path / "cache"
+    shutil.copytree(root / "cache", cache)  # the other tests keep the whole one
+    trees = sorted((cache / "lowered").glob("*.tree"))
+    assert len(trees) == 3  # init, chunk, evaluate
+    trees[0].write_bytes(b"not a pickle")
+    proc = cli(*merged(args, [f"compile_cache={cache}"]), f"out_dir={tmp_path / 'second'}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    warm = json.loads((tmp_path / "second" / "summary.json").read_text())["compile"]
+    assert warm["lowered_from_cache"] == 2 and warm["cache_hits"] == 3  # one lowered again, XLA's hit
 
 
 def test_the_summary_names_the_cache_without_a_folder_of_the_machine(tmp_path, monkeypatch):
@@ -209,16 +229,3 @@ def test_text_keys_keep_what_the_command_line_wrote():
     assert load_config(["compile_cache=on"]).compile_cache == "on"
     assert load_config(["out_dir=2024"]).out_dir == "2024"
     assert load_config(["kappa_bar_init=-0.5", "progress=false"]).progress is False  # typed keys still typed
-
-
-@pytest.mark.slow  # two short runs, ~50 s on a 2-core CPU
-def test_a_damaged_lowered_cache_entry_is_lowered_again(tmp_path):
-    args = merged(TINY, ["total_steps=96", f"compile_cache={tmp_path / 'cache'}"])
-    assert cli(*args, f"out_dir={tmp_path / 'first'}").returncode == 0
-    trees = sorted((tmp_path / "cache" / "lowered").glob("*.tree"))
-    assert len(trees) == 3  # init, chunk, evaluate
-    trees[0].write_bytes(b"not a pickle")
-    proc = cli(*args, f"out_dir={tmp_path / 'second'}")
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    warm = json.loads((tmp_path / "second" / "summary.json").read_text())["compile"]
-    assert warm["lowered_from_cache"] == 2 and warm["cache_hits"] == 3  # one lowered again, XLA's hit

@@ -147,7 +147,7 @@ def test_rescale_maps_unit_box_to_bounds():
     np.testing.assert_allclose(rescale(np.array([0.0, 5.0]), low, high), [0.0, 2.0])
 
 
-@pytest.mark.parametrize("name", ["cartpole-balance", "ant"])
+@pytest.mark.parametrize("name", ["cartpole-balance", pytest.param("ant", marks=pytest.mark.slow)])
 def test_mjx_step_traces_once_in_scan_with_two_envs(name):
     env = make_mjx(name, num_envs=2, episode_length=7)
     task = get_task(name)
@@ -189,7 +189,7 @@ def test_mjx_step_traces_once_in_scan_with_two_envs(name):
     ("reacher-hard", ("mjx", "host"), 6, 2, 1000),
     ("acrobot-swingup", ("mjx", "host"), 6, 1, 1000),
     ("fish-upright", ("host",), 21, 5, 1000),
-    ("reacher", ("mjx",), 11, 2, 1000),
+    pytest.param("reacher", ("mjx",), 11, 2, 1000, marks=pytest.mark.slow),  # ~25 s: one Brax task is enough
     ("inverted_double_pendulum", ("mjx",), 8, 1, 1000),
 ])
 def test_any_task_by_name_reads_its_sizes_from_the_env(name, backends, obs, act, length):

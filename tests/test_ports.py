@@ -114,8 +114,9 @@ def test_observation_reward_and_termination_terms_match_gymnasium(name):
         assert terminated.any(), "the random episodes should reach a termination"
 
 
-# Humanoid's step costs about a minute on a 2-core CPU: it runs with the slow set.
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "Humanoid-v5" else n
+# Each task's step compiles for 15-60 s on a 2-core CPU: Hopper (contacts and termination)
+# runs in the default set, the others with the slow set.
+@pytest.mark.parametrize("name", [n if n == "Hopper-v5" else pytest.param(n, marks=pytest.mark.slow)
                                   for n in ports.GYMNASIUM])
 def test_one_mjx_step_from_mujocos_state_lands_on_gymnasiums_step(name):
     port, before, _, actions, obs, rewards, terminated, contact = record(name)
@@ -139,10 +140,9 @@ def test_reset_noise_has_gymnasiums_law():
     keys = jax.random.split(jax.random.PRNGKey(0), 2048)
     for name, uniform_qvel in (("Hopper-v5", True), ("HalfCheetah-v5", False)):
         port = ports.load(name)
-        data = jax.jit(jax.vmap(port.reset))(keys).data
+        qpos, qvel = (np.asarray(x) for x in jax.jit(jax.vmap(port.reset_qpos_qvel))(keys))
         s = port.terms.reset_noise
-        qpos = np.asarray(data.qpos) - np.asarray(port.init_qpos)
-        qvel = np.asarray(data.qvel)
+        qpos = qpos - np.asarray(port.init_qpos)
         assert np.abs(qpos).max() <= s * (1 + 1e-5) and abs(qpos.std() - s / np.sqrt(3)) < 0.05 * s
         if uniform_qvel:
             assert np.abs(qvel).max() <= s * (1 + 1e-5)
@@ -175,6 +175,7 @@ def record_quadruped(steps: int = 48, seed: int = 0):
     return port, reset, before, actions.astype(np.float32), obs, rewards
 
 
+@pytest.mark.slow  # compiles the collision pass: ~40 s on a 2-core CPU
 def test_quadruped_reset_height_and_observation_match_dm_control():
     port, (qpos, qvel, obs), *_ = record_quadruped()
     ours = port.state_from(qpos, qvel)

@@ -39,7 +39,6 @@ def assert_same_params(a, b):
         np.testing.assert_array_equal(x, y)
 
 
-@pytest.mark.slow
 def test_killed_mjx_run_resumes_to_the_straight_run(tmp_path):
     straight, killed = tmp_path / "straight", tmp_path / "killed"
     train(load_config(MJX + ["total_steps=320", f"out_dir={straight}"]))

@@ -104,6 +104,7 @@ def test_metrics_file_is_complete(tmp_path):
     assert any((tmp_path / "tb").iterdir())
 
 
+@pytest.mark.slow  # compiles Playground's cheetah: ~70 s on a 2-core CPU
 def test_cli_cheetah_run_with_two_envs(tmp_path):
     code = main(["env=cheetah-run", "parallel_envs=2", "total_steps=40", "warmup_steps=0",
                  "batch_size=16", "hidden_sizes=[16]", "log_every=20", "eval_episodes=1",
