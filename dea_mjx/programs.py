@@ -99,6 +99,10 @@ def enable_cache(setting: str) -> Path | None:
     # Every program is worth keeping: even the small ones cost a second each on a GPU.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # JAX also points XLA's GPU autotuning cache into this folder, and that option enters every
+    # entry's key: a cache copied elsewhere (another clone, a GPU machine it was carried to)
+    # would then miss on every program. The autotuning is only needed on a miss anyway.
+    jax.config.update("jax_persistent_cache_enable_xla_caches", "none")
     return path
 
 

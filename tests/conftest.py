@@ -2,6 +2,7 @@
 
 import importlib.util
 import os
+import time
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -58,3 +59,20 @@ def batch():
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
                       os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".jax_cache"))
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
+
+# A run with a time limit (CI's) spends what is left of it on as many tests as fit: a test
+# that would start after ``--time-budget`` seconds is skipped and says why, rather than the
+# whole run being killed at the limit with nothing reported.
+_START = time.monotonic()
+
+
+def pytest_addoption(parser):
+    parser.addoption("--time-budget", type=float, default=None, metavar="S",
+                     help="skip the tests that would start more than S seconds into the run")
+
+
+def pytest_runtest_setup(item):
+    budget = item.config.getoption("--time-budget")
+    if budget is not None and time.monotonic() - _START > budget:
+        pytest.skip(f"the run's --time-budget of {budget:.0f} s is spent")

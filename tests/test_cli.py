@@ -196,17 +196,20 @@ def test_a_second_identical_run_loads_every_program_from_the_cache(cold_run, tmp
     assert list(startup.values()) == sorted(startup.values())  # a timeline, in the order it ran
 
 
-def test_a_damaged_lowered_cache_entry_is_lowered_again(cold_run, tmp_path):
+def test_a_copied_cache_still_hits_and_a_damaged_lowered_entry_is_lowered_again(cold_run, tmp_path):
     args, _, root = cold_run
     cache = tmp_path / "cache"
-    shutil.copytree(root / "cache", cache)  # the other tests keep the whole one
+    # A copy, as a cache carried to another machine or clone is; the other tests keep the whole one.
+    shutil.copytree(root / "cache", cache)
     trees = sorted((cache / "lowered").glob("*.tree"))
     assert len(trees) == 3  # init, chunk, evaluate
     trees[0].write_bytes(b"not a pickle")
     proc = cli(*merged(args, [f"compile_cache={cache}"]), f"out_dir={tmp_path / 'second'}")
     assert proc.returncode == 0, proc.stderr[-2000:]
     warm = json.loads((tmp_path / "second" / "summary.json").read_text())["compile"]
-    assert warm["lowered_from_cache"] == 2 and warm["cache_hits"] == 3  # one lowered again, XLA's hit
+    # One lowered again; XLA's entries all hit, though the cache's folder changed (it once
+    # entered XLA's key through JAX's GPU autotuning cache option).
+    assert warm["lowered_from_cache"] == 2 and warm["cache_hits"] == 3
 
 
 def test_the_summary_names_the_cache_without_a_folder_of_the_machine(tmp_path, monkeypatch):
