@@ -6,11 +6,6 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# The tests compile far more than they compute: LLVM's lowest optimisation level cuts XLA's CPU
-# compile time by about a fifth (a default-set subset: 264 s -> 215 s on a 2-core CPU). It
-# changes machine code, not what a program computes, and the CLI runs the tests start inherit it.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -65,6 +60,17 @@ jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE
 # that would start after ``--time-budget`` seconds is skipped and says why, rather than the
 # whole run being killed at the limit with nothing reported.
 _START = time.monotonic()
+
+
+def pytest_configure(config):
+    # The default set compiles far more than it computes: LLVM's lowest optimisation level cuts
+    # XLA's CPU compile time by about a fifth (a subset of it: 264 s -> 215 s on a 2-core CPU).
+    # It changes machine code, not what a program computes, and the CLI runs the tests start
+    # inherit it. The slow set keeps the default level: its learning test trains for minutes
+    # and took 1.6x as long at the lowest one. (Set before any test module starts the backend.)
+    flags = os.environ.get("XLA_FLAGS", "")
+    if config.option.markexpr == "not slow" and "xla_backend_optimization_level" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_backend_optimization_level=0").strip()
 
 
 def pytest_addoption(parser):
