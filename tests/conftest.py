@@ -67,7 +67,7 @@ def pytest_configure(config):
     # XLA's CPU compile time by about a fifth (a subset of it: 264 s -> 215 s on a 2-core CPU).
     # It changes machine code, not what a program computes, and the CLI runs the tests start
     # inherit it. The slow set keeps the default level: its learning test trains for minutes
-    # and took 1.6x as long at the lowest one. (Set before any test module starts the backend.)
+    # and took 2.1x as long at the lowest one. (Set before any test module starts the backend.)
     flags = os.environ.get("XLA_FLAGS", "")
     if config.option.markexpr == "not slow" and "xla_backend_optimization_level" not in flags:
         os.environ["XLA_FLAGS"] = (flags + " --xla_backend_optimization_level=0").strip()
