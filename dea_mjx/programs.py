@@ -102,7 +102,10 @@ def enable_cache(setting: str) -> Path | None:
     # JAX also points XLA's GPU autotuning cache into this folder, and that option enters every
     # entry's key: a cache copied elsewhere (another clone, a GPU machine it was carried to)
     # would then miss on every program. The autotuning is only needed on a miss anyway.
-    jax.config.update("jax_persistent_cache_enable_xla_caches", "none")
+    try:
+        jax.config.update("jax_persistent_cache_enable_xla_caches", "none")
+    except AttributeError:  # a JAX without the option points no other cache into the folder
+        pass
     return path
 
 

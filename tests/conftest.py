@@ -56,12 +56,6 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 
 
-# A run with a time limit (CI's) spends what is left of it on as many tests as fit: a test
-# that would start after ``--time-budget`` seconds is skipped and says why, rather than the
-# whole run being killed at the limit with nothing reported.
-_START = time.monotonic()
-
-
 def pytest_configure(config):
     # The default set compiles far more than it computes: LLVM's lowest optimisation level cuts
     # XLA's CPU compile time by about a fifth (a subset of it: 264 s -> 215 s on a 2-core CPU).
@@ -71,6 +65,12 @@ def pytest_configure(config):
     flags = os.environ.get("XLA_FLAGS", "")
     if config.option.markexpr == "not slow" and "xla_backend_optimization_level" not in flags:
         os.environ["XLA_FLAGS"] = (flags + " --xla_backend_optimization_level=0").strip()
+
+
+# A run with a time limit (CI's) spends what is left of it on as many tests as fit: a test
+# that would start after ``--time-budget`` seconds is skipped and says why, rather than the
+# whole run being killed at the limit with nothing reported.
+_START = time.monotonic()
 
 
 def pytest_addoption(parser):
