@@ -1,7 +1,8 @@
 """Ensemble aggregation rules: the pure math of Table 1 of the DEA paper.
 
 Every function takes ensemble values with the ensemble axis first, ``q[N, ...]``,
-and reduces it away. Nothing here knows about networks or optimisers.
+and reduces it away. Nothing here knows about networks or optimisers; the rules themselves
+(which reference each one uses, what it learns) are objects in ``dea_mjx/rules.py``.
 
 | rule | target reference  Q̄(s', a')              | actor reference  Q̃(s, a) |
 |------|-------------------------------------------|---------------------------|
@@ -14,9 +15,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-
-RULES = ("dea", "redq", "sac")
-
 
 def disagreement(q: jax.Array) -> jax.Array:
     """Ensemble disagreement δ({q_i}) = (1 / C(N, 2)) Σ_{i>j} |q_i − q_j| (paper, Sec. 5).
@@ -38,7 +36,12 @@ def disagreement(q: jax.Array) -> jax.Array:
 
 def dea(q: jax.Array, kappa: jax.Array) -> jax.Array:
     """DEA reference: mean_i q_i + κ · δ({q_i}) (paper, Table 1). Differentiable in κ."""
-    return jnp.mean(q, axis=0) + kappa * disagreement(q)
+    return dea_from(jnp.mean(q, axis=0), disagreement(q), kappa)
+
+
+def dea_from(mean: jax.Array, delta: jax.Array, kappa: jax.Array) -> jax.Array:
+    """The DEA reference from an ensemble's mean and disagreement: m + κ · δ."""
+    return mean + kappa * delta
 
 
 def ensemble_min(q: jax.Array) -> jax.Array:
@@ -78,27 +81,3 @@ def rho_from_kappa(kappa: float) -> jax.Array:
     if not -1.0 < kappa < 1.0:
         raise ValueError(f"kappa must lie in the open interval (-1, 1), got {kappa}")
     return jnp.arctanh(jnp.asarray(kappa, jnp.float32))
-
-
-def target_reference(
-    rule: str, q_next: jax.Array, kappa_bar: jax.Array, subset_mask: jax.Array
-) -> jax.Array:
-    """Q̄(s', a') from target-critic values ``q_next[N, B]`` under ``rule``."""
-    if rule == "sac":
-        return ensemble_min(q_next)
-    if rule == "redq":
-        return subset_min(q_next, subset_mask)
-    if rule == "dea":
-        return dea(q_next, kappa_bar)
-    raise ValueError(f"unknown rule {rule!r}; choose one of {', '.join(RULES)}")
-
-
-def actor_reference(rule: str, q: jax.Array, kappa: jax.Array) -> jax.Array:
-    """Q̃(s, a) from active-critic values ``q[N, B]`` under ``rule``."""
-    if rule == "sac":
-        return ensemble_min(q)
-    if rule == "redq":
-        return ensemble_mean(q)
-    if rule == "dea":
-        return dea(q, kappa)
-    raise ValueError(f"unknown rule {rule!r}; choose one of {', '.join(RULES)}")

@@ -49,8 +49,13 @@ def add(state: ReplayState, rows: Any) -> ReplayState:
 
 def sample(state: ReplayState, key: jax.Array, num: int) -> Any:
     """``num`` rows drawn uniformly (with replacement) from the filled part of the buffer."""
+    return sample_indexed(state, key, num)[0]
+
+
+def sample_indexed(state: ReplayState, key: jax.Array, num: int) -> tuple[Any, jax.Array]:
+    """``sample``'s rows and the row indices they were read from."""
     index = jax.random.randint(key, (num,), 0, jnp.maximum(state.size, 1))
-    return jax.tree.map(lambda buf: buf[index], state.data)
+    return jax.tree.map(lambda buf: buf[index], state.data), index
 
 
 def nbytes(state: ReplayState) -> int:

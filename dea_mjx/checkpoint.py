@@ -19,7 +19,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from dea_mjx.reliability import write_atomic
+from dea_mjx.io import write_atomic
 
 
 class Checkpointer:

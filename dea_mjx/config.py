@@ -1,10 +1,13 @@
 """The run schema: one frozen dataclass, parsed once at the edge, validated, never mutated.
 
 Sources, later ones winning: the defaults below < ``configs/regime/<regime>.yaml`` <
-``configs/algo/<algo>.yaml`` < ``key=value`` overrides. OmegaConf merges them (it
-type-checks each value against the dataclass and reads YAML); we turn its errors, and our
-own range checks, into one-line :class:`ConfigError` messages. Each key's one-line meaning
-lives beside it (``key(default, "meaning")``): ``--help`` and the README table read it here.
+``configs/profile/<profile>.yaml`` < ``configs/algo/<algo>.yaml`` (where it exists) <
+``key=value`` overrides. OmegaConf merges them (it type-checks each value against the
+dataclass and reads YAML); we turn its errors, and our own range checks, into one-line
+:class:`ConfigError` messages. Each key's facts live beside it (``key(default, "meaning",
+...)``): its one-line meaning (``--help`` and the README read it here), its allowed values,
+whether a resume may change it (``resumable``) and whether it enters a compiled program
+(``program``; the compilation cache's key is made of those).
 
 Two rules fill in what a command leaves out:
 
@@ -12,7 +15,7 @@ Two rules fill in what a command leaves out:
   ``regime`` takes the massive preset's learning settings (``regime=massive``), so
   ``python -m dea_mjx.run env=ant parallel_envs=1024`` is a real run, not the CPU demo;
 * **resume**: ``resume=true out_dir=RUN`` starts from ``RUN/config.yaml``; on the command
-  line only ``RESUMABLE`` keys may change (a longer ``total_steps``, cadences, progress).
+  line only the resumable keys may change (a longer ``total_steps``, cadences, progress).
 """
 
 from __future__ import annotations
@@ -23,11 +26,16 @@ import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from typing import Callable
+
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from dea_mjx.aggregation import RULES
+from dea_mjx.backends import BACKENDS
+from dea_mjx.backends import resolve as resolve_backend
 from dea_mjx.networks import MATMUL_DTYPES
+from dea_mjx.replay import REPLAYS
+from dea_mjx.rules import RULES
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 MASSIVE_ENVS = 128  # Playground's SAC preset runs 128 envs; fewer is a CPU-sized run
@@ -37,35 +45,53 @@ class ConfigError(ValueError):
     """Bad user input: the message names the bad value and what is allowed."""
 
 
-def key(default, meaning: str):
-    """A schema field with its one-line meaning (shown by ``--help``)."""
-    return dataclasses.field(default=default, metadata={"help": meaning})
+REGIMES = ("interactive", "sample_efficient", "massive")
+PROFILES = ("brax",)
+
+
+def key(default, meaning: str, *, choices: tuple | Callable[[], tuple] | None = None,
+        resumable: bool = False, program: bool = True):
+    """A schema field and its facts: the one-line meaning (``--help``), the allowed values
+    (a tuple, or a function giving the names of a table that may grow), whether a resume may
+    change it, and whether it enters a compiled program (else the host loop alone reads it)."""
+    return dataclasses.field(default=default, metadata={
+        "help": meaning, "choices": choices, "resumable": resumable, "program": program})
+
+
+def _names(table: dict) -> Callable[[], tuple]:
+    return lambda: tuple(table)
 
 
 @dataclass(frozen=True)
 class Config:
     # What to train.
     env: str = key("cartpole-balance", "task name (python -m envs lists them)")
-    backend: str = key("", "mjx | host; empty = the task's own default")
-    algo: str = key("dea", "aggregation rule: dea | redq | sac (paper Table 1)")
-    regime: str = key("", "preset: interactive | sample_efficient | massive (configs/regime/)")
+    backend: str = key("", "mjx | host; empty = the task's own default", choices=_names(BACKENDS))
+    algo: str = key("dea", "aggregation rule: dea | redq | sac (paper Table 1)", choices=_names(RULES))
+    regime: str = key("", "preset: interactive | sample_efficient | massive (configs/regime/)",
+                      choices=REGIMES, program=False)
+    profile: str = key("", "learner profile on top of the regime: brax = Brax SAC's choices for every "
+                           "switch below (configs/profile/)", choices=PROFILES, program=False)
     # Scale.
     parallel_envs: int = key(2, "envs per seed (mjx: one batched program; host: CPU MuJoCo envs)")
     seeds: int = key(1, "independent seeds trained together (vmapped)")
-    seed: int = key(0, "seed i of the run uses seed + i")
-    total_steps: int = key(20_000, "env steps per seed")
-    warmup_steps: int = key(5_000, "uniform-random env steps per seed before learning")
+    seed: int = key(0, "seed i of the run uses seed + i", program=False)
+    total_steps: int = key(20_000, "env steps per seed", resumable=True, program=False)
+    warmup_steps: int = key(5_000, "env steps per seed before learning (see warmup_actions)", program=False)
     updates_per_step: int = key(1, "gradient updates per vector env step (the paper's UTD at 1 env)")
     batch_size: int = key(256, "minibatch size of each gradient update")
     buffer_size: int = key(1_000_000, "replay rows per seed")
+    replay: str = key("uniform", "replay kind (dea_mjx/replay.py)", choices=_names(REPLAYS))
     # The learner (see dea_mjx/learner.py).
     ensemble_size: int = key(2, "N, critics in the ensemble (>= 2)")
     hidden_sizes: tuple[int, ...] = key((256, 256), "MLP widths of actor and critics")
-    critic_layer_norm: bool = key(False, "LayerNorm after each critic hidden layer")
+    critic_layer_norm: bool = key(False, "LayerNorm in each critic hidden layer")
     critic_members: str = key("auto", "how the N critics run: vmap (one batched matmul per layer) | "
-                                      "loop (member by member) | auto (loop on a CPU with critic_layer_norm, else vmap)")
+                                      "loop (member by member) | auto (loop on a CPU with critic_layer_norm, else vmap)",
+                              choices=("auto", "vmap", "loop"))
     matmul_dtype: str = key("float32", "operands of the networks' matmuls: float32 | bfloat16 (float32 "
-                                       "accumulation; changes the numerics, an accelerator option)")
+                                       "accumulation; changes the numerics, an accelerator option)",
+                            choices=MATMUL_DTYPES)
     gamma: float = key(0.99, "discount")
     tau: float = key(0.005, "Polyak rate of the target critics")
     actor_lr: float = key(3e-4, "Adam step size of the actor")
@@ -73,34 +99,68 @@ class Config:
     alpha_lr: float = key(3e-4, "Adam step size of log alpha")
     kappa_lr: float = key(3e-4, "Adam step size of rho-bar and rho (kappa = tanh rho)")
     alpha_init: float = key(1.0, "initial entropy weight alpha")
-    target_entropy: float | None = key(None, "H_target of the alpha step; null = -|A|")
+    target_entropy: float | None = key(None, "H_target of the alpha step; null = -target_entropy_scale * |A|")
     kappa_bar_init: float = key(-0.8, "DEA: initial kappa-bar (critic target), in (-1, 1)")
     kappa_init: float = key(0.0, "DEA: initial kappa (actor reference), in (-1, 1)")
     learn_kappa: bool = key(True, "DEA: learn kappa-bar and kappa (false = fixed aggregation)")
-    kappa_critics: str = key("updated", "DEA: kappa steps see the critics updated | pre_update")
+    kappa_critics: str = key("updated", "DEA: kappa steps see the critics updated | pre_update",
+                             choices=("updated", "pre_update"))
     policy_delay: int = key(1, "actor and alpha step every k-th update (1 = Algorithm 1)")
     redq_subset_size: int = key(2, "REDQ: target critics in the random subset")
     normalize_obs: bool = key(False, "running mean/std observation normalisation")
     reward_scale: float = key(1.0, "rewards are multiplied by this before they enter the replay")
+    # The switches where SAC implementations differ (profile=brax sets each to Brax SAC's choice;
+    # the first value is ours, the paper's reading).
+    target_entropy_scale: float = key(1.0, "H_target = -scale * |A| when target_entropy is null (Brax: 0.5)")
+    alpha_loss: str = key("log_alpha", "alpha step's loss: log_alpha (log a * gap, gradient gap) | "
+                                       "alpha (a * gap, gradient a * gap; Brax)", choices=("log_alpha", "alpha"))
+    alpha_sample: str = key("actor", "log pi of the alpha step: the actor step's sample | own (a fresh "
+                                     "sample; Brax)", choices=("actor", "own"))
+    layer_norm_at: str = key("pre_activation", "critic LayerNorm: Dense -> LN -> ReLU (pre_activation) | "
+                                               "Dense -> ReLU -> LN (post_activation; Brax)",
+                             choices=("pre_activation", "post_activation"))
+    actor_critics: str = key("updated", "the actor step reads the critics updated by this update's "
+                                        "critic step | pre_update (Brax)", choices=("updated", "pre_update"))
+    critic_loss: str = key("sum", "critic loss: sum over members of the batch mean (REDQ's) | half_mean "
+                                  "(1/2 of the mean over members and batch; Brax)", choices=("sum", "half_mean"))
+    policy_std: str = key("exp_clip", "policy scale: exp(clip(log sigma, -20, 2)) | softplus (softplus + "
+                                      "0.001; Brax)", choices=("exp_clip", "softplus"))
+    kernel_init: str = key("lecun_normal", "initialiser of every Dense kernel: lecun_normal (flax's) | "
+                                           "lecun_uniform (Brax)", choices=("lecun_normal", "lecun_uniform"))
+    autoreset: str = key("fresh", "mjx: a finished env restarts from a fresh random reset | first_state "
+                                  "(its own first state again; Brax's and Playground's wrappers)",
+                         choices=("fresh", "first_state"))
+    truncation: str = key("bootstrap", "a time-limit row: bootstrap from its true last observation | mask "
+                                       "(left out of the critic loss; Brax)", choices=("bootstrap", "mask"))
+    warmup_actions: str = key("uniform", "warm-up actions: uniform random | policy (the untrained policy's "
+                                         "samples; Brax's prefill)", choices=("uniform", "policy"))
     # Task overrides (0 = the task's own).
     episode_length: int = key(0, "agent steps per episode; 0 = the task's")
     action_repeat: int = key(0, "physics steps per agent step; 0 = the task's")
-    env_workers: int = key(0, "host backend: processes stepping the training envs; 0 = this process")
-    eval_workers: int = key(0, "host backend: processes stepping the evaluation envs; 0 = this process")
+    env_workers: int = key(0, "host backend: processes stepping the training envs; 0 = this process",
+                           resumable=True, program=False)
+    eval_workers: int = key(0, "host backend: processes stepping the evaluation envs; 0 = this process",
+                            resumable=True, program=False)
     # Evaluation, logging, outputs.
-    eval_every: int = key(10_000, "env steps per seed between deterministic evaluations; 0 = at the end")
+    eval_every: int = key(10_000, "env steps per seed between deterministic evaluations; 0 = at the end",
+                          resumable=True, program=False)
     eval_episodes: int = key(5, "episodes per seed and evaluation")
-    log_every: int = key(2_000, "env steps per seed between log points")
-    out_dir: str = key("", "output folder; empty = runs/<env>-<algo>-<time>")
-    progress: bool = key(True, "progress bar on a terminal, progress lines otherwise")
-    compile_cache: str = key("on", "persistent compilation cache: on | off | a folder")
+    log_every: int = key(2_000, "env steps per seed between log points", resumable=True, program=False)
+    out_dir: str = key("", "output folder; empty = runs/<env>-<algo>-<time>", resumable=True, program=False)
+    progress: bool = key(True, "progress bar on a terminal, progress lines otherwise", resumable=True,
+                         program=False)
+    compile_cache: str = key("on", "persistent compilation cache: on | off | a folder", resumable=True,
+                             program=False)
     # Reliability.
-    checkpoint_every: int = key(0, "env steps per seed between checkpoints; 0 = at the end")
-    keep: int = key(2, "newest checkpoints kept")
-    resume: bool = key(False, "continue the run in out_dir from its newest checkpoint")
+    checkpoint_every: int = key(0, "env steps per seed between checkpoints; 0 = at the end",
+                                resumable=True, program=False)
+    keep: int = key(2, "newest checkpoints kept", resumable=True, program=False)
+    resume: bool = key(False, "continue the run in out_dir from its newest checkpoint", resumable=True,
+                       program=False)
     # Devices (strategy "seeds" shards the seed axis over devices).
     devices: int = key(0, "devices used; 0 = every local GPU (one on CPU)")
-    device_strategy: str = key("seeds", "seeds (split seeds over devices) | data (split envs, replay, batch)")
+    device_strategy: str = key("seeds", "seeds (split seeds over devices) | data (split envs, replay, batch)",
+                               choices=("seeds", "data"))
 
     @property
     def vector_steps(self) -> int:
@@ -121,10 +181,12 @@ class Config:
 
 
 KEYS = tuple(f.name for f in fields(Config))
-REGIMES = ("interactive", "sample_efficient", "massive")
+FACTS = {f.name: f.metadata for f in fields(Config)}
 # What a resume may change: how far the run goes and how it reports, not what it computes.
-RESUMABLE = ("total_steps", "eval_every", "log_every", "checkpoint_every", "keep", "progress",
-             "compile_cache", "env_workers", "eval_workers", "resume", "out_dir")
+RESUMABLE = tuple(k for k in KEYS if FACTS[k]["resumable"])
+# What the host loop alone reads: these never enter a compiled program (nor its cache key).
+HOST_ONLY = tuple(k for k in KEYS if not FACTS[k]["program"])
+CHANGEABLE = ", ".join(k for k in RESUMABLE if k not in ("resume", "out_dir"))  # as messages list them
 EXAMPLES = {int: "batch_size=256", float: "tau=0.005", bool: "learn_kappa=false",
             str: "algo=sac", tuple: "hidden_sizes=[256,256]"}
 
@@ -164,10 +226,14 @@ def _parse_value(name: str, value: str):
     return OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"]
 
 
-def _load_preset(kind: str, name: str, choices: tuple[str, ...]) -> dict:
+def _load_preset(kind: str, name: str, choices: tuple[str, ...], optional: bool = False) -> dict:
+    """``configs/<kind>/<name>.yaml`` as a dict; an ``optional`` preset may be missing (a rule
+    registered in code alone has no YAML)."""
     if name not in choices:
         raise ConfigError(f"unknown {kind} {name!r}; choose one of: {', '.join(choices)}")
     path = CONFIG_DIR / kind / f"{name}.yaml"
+    if optional and not path.is_file():
+        return {}
     data = OmegaConf.to_container(OmegaConf.load(path)) or {}
     unknown = set(data) - set(KEYS)
     if unknown:
@@ -196,7 +262,7 @@ def _resume_base(overrides: dict) -> dict:
     if changed:
         diffs = ", ".join(f"{k}: {norm(saved.get(k))} -> {norm(overrides[k])}" for k in changed)
         raise ConfigError(f"resume=true cannot change {diffs} (a resume may change only "
-                          f"{', '.join(RESUMABLE[:-2])}); start a new out_dir instead")
+                          f"{CHANGEABLE}); start a new out_dir instead")
     return {**saved, **overrides}  # saved values win over the presets they came from
 
 
@@ -204,14 +270,14 @@ def _scale_regime(overrides: dict) -> str:
     """The regime a command asks for, by the scale rule when it names none (module docstring)."""
     if "regime" in overrides or int(overrides.get("parallel_envs", 0) or 0) < MASSIVE_ENVS:
         return str(overrides.get("regime", ""))
-    from envs import TaskError, get_task, resolve_backend
+    from envs import TaskError, get_task
 
     try:
         backend = resolve_backend(get_task(str(overrides.get("env", Config.env))),
                                   str(overrides.get("backend", "")))
     except TaskError:
         return ""  # validate() names the bad env or backend
-    return "massive" if backend == "mjx" else ""
+    return "massive" if backend.envs_in_program else ""
 
 
 def load_config(args: list[str] | None = None, base: dict | None = None) -> Config:
@@ -221,12 +287,14 @@ def load_config(args: list[str] | None = None, base: dict | None = None) -> Conf
         overrides = _resume_base(overrides)
     regime = _scale_regime(overrides)
     overrides["regime"] = regime
-    algo = overrides.get("algo", Config.algo)
+    algo, profile = overrides.get("algo", Config.algo), overrides.get("profile", Config.profile)
     layers = [OmegaConf.structured(Config)]
     try:
         if regime:
             layers.append(_load_preset("regime", str(regime), REGIMES))
-        layers.append(_load_preset("algo", str(algo), RULES))
+        if profile:
+            layers.append(_load_preset("profile", str(profile), PROFILES))
+        layers.append(_load_preset("algo", str(algo), tuple(RULES), optional=True))
         for name, value in overrides.items():  # checked one by one, to name the bad key
             try:
                 OmegaConf.merge(layers[0], {name: value})
@@ -248,16 +316,24 @@ def _require(cond: bool, msg: str) -> None:
         raise ConfigError(msg)
 
 
+def _choices(name: str) -> tuple | None:
+    allowed = FACTS[name]["choices"]
+    return allowed() if callable(allowed) else allowed
+
+
 def validate(cfg: Config) -> None:
     """Range and consistency checks; each failure names the value and what is allowed.
     The one place these rules live: the learner and trainer trust a validated Config."""
-    from envs import TaskError, get_task, resolve_backend
+    from envs import TaskError, get_task
 
+    for name in KEYS:  # keys with a list of allowed values (an empty text: the default's own)
+        allowed, value = _choices(name), getattr(cfg, name)
+        if allowed is not None and value not in allowed and not (value == "" and Config.__dataclass_fields__[name].default == ""):
+            raise ConfigError(f"unknown {name} {value!r}; choose one of: {', '.join(map(str, allowed))}")
     try:
         backend = resolve_backend(get_task(cfg.env), cfg.backend)
     except TaskError as err:
         raise ConfigError(str(err)) from None
-    _require(cfg.algo in RULES, f"unknown algo {cfg.algo!r}; choose one of: {', '.join(RULES)}")
     for name in ("parallel_envs", "seeds", "total_steps", "updates_per_step", "batch_size",
                  "buffer_size", "eval_episodes", "log_every", "keep", "policy_delay"):
         value = getattr(cfg, name)
@@ -267,16 +343,17 @@ def validate(cfg: Config) -> None:
         value = getattr(cfg, name)
         _require(value >= 0, f"{name} must be >= 0, got {value}")
     for name in ("env_workers", "eval_workers"):
-        _require(getattr(cfg, name) == 0 or backend == "host",
-                 f"{name}={getattr(cfg, name)} steps host envs, but env={cfg.env} runs on the mjx "
-                 f"backend (its envs are one jitted program); use {name}=0 or backend=host")
+        _require(getattr(cfg, name) == 0 or backend.env_processes,
+                 f"{name}={getattr(cfg, name)} spreads envs over processes, but env={cfg.env} runs on the "
+                 f"{backend.name} backend, whose envs do not; use {name}=0 or a backend whose envs are "
+                 f"processes ({', '.join(b.name for b in BACKENDS.values() if b.env_processes)})")
     _require(cfg.ensemble_size >= 2, f"ensemble_size must be >= 2, got {cfg.ensemble_size}")
     _require(cfg.batch_size <= cfg.buffer_size,
              f"batch_size={cfg.batch_size} is larger than buffer_size={cfg.buffer_size}")
     _require(cfg.buffer_size >= cfg.parallel_envs,
              f"buffer_size={cfg.buffer_size} must hold one vector step of parallel_envs={cfg.parallel_envs}")
-    _require(cfg.algo != "redq" or 1 <= cfg.redq_subset_size <= cfg.ensemble_size,
-             f"redq_subset_size must be in [1, ensemble_size={cfg.ensemble_size}], got {cfg.redq_subset_size}")
+    complaint = RULES[cfg.algo].check(cfg)
+    _require(complaint is None, complaint or "")
     for name in ("kappa_bar_init", "kappa_init"):
         value = getattr(cfg, name)
         _require(-1.0 < value < 1.0, f"{name} must lie in (-1, 1) (κ = tanh ρ), got {value}")
@@ -285,20 +362,14 @@ def validate(cfg: Config) -> None:
     _require(math.isfinite(cfg.reward_scale) and cfg.reward_scale > 0,
              f"reward_scale must be a finite number > 0, got {cfg.reward_scale}")
     _require(cfg.alpha_init > 0, f"alpha_init must be > 0, got {cfg.alpha_init}")
+    _require(math.isfinite(cfg.target_entropy_scale) and cfg.target_entropy_scale >= 0,
+             f"target_entropy_scale must be a finite number >= 0, got {cfg.target_entropy_scale}")
     for name in ("actor_lr", "critic_lr", "alpha_lr", "kappa_lr"):
         value = getattr(cfg, name)
         _require(value >= 0, f"{name} must be >= 0, got {value}")
-    _require(cfg.kappa_critics in ("updated", "pre_update"),
-             f"kappa_critics must be 'updated' or 'pre_update', got {cfg.kappa_critics!r}")
     _require(len(cfg.hidden_sizes) > 0 and all(h > 0 for h in cfg.hidden_sizes),
              f"hidden_sizes must be a non-empty list of positive widths, got {list(cfg.hidden_sizes)} "
              f"(for example hidden_sizes=[256,256])")
-    _require(cfg.critic_members in ("auto", "vmap", "loop"),
-             f"critic_members must be 'auto', 'vmap' or 'loop', got {cfg.critic_members!r}")
-    _require(cfg.matmul_dtype in MATMUL_DTYPES,
-             f"matmul_dtype must be one of {', '.join(MATMUL_DTYPES)}, got {cfg.matmul_dtype!r}")
-    _require(cfg.device_strategy in ("seeds", "data"),
-             f"device_strategy must be 'seeds' or 'data', got {cfg.device_strategy!r}")
     _require(bool(cfg.compile_cache), "compile_cache must be on, off or a folder, got ''")
 
 
@@ -312,8 +383,9 @@ def help_text() -> str:
     lines += ["", "presets:",
               f"  algo=    {', '.join(RULES)}",
               f"  regime=  {', '.join(REGIMES)}",
+              f"  profile= {', '.join(PROFILES)}",
               f"  env=     {', '.join(TASKS)}",
               "", f"an mjx task with parallel_envs >= {MASSIVE_ENVS} and no regime takes regime=massive;",
-              "resume=true out_dir=RUN continues RUN (only " + ", ".join(RESUMABLE[:-2]) + " may change).",
+              "resume=true out_dir=RUN continues RUN (only " + CHANGEABLE + " may change).",
               "python -m envs prints the task table (backends, sizes, sources)."]
     return "\n".join(lines)

@@ -13,7 +13,7 @@ from typing import Iterator
 
 import numpy as np
 
-from dea_mjx.reliability import write_atomic
+from dea_mjx.io import read_jsonl, write_atomic
 
 
 def summary_writer_class():
@@ -182,8 +182,8 @@ class _Heartbeat:
 
 
 def read_metrics(path) -> list[dict]:
-    with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+    """A run's ``metrics.jsonl`` rows."""
+    return read_jsonl(path)
 
 
 def truncate_metrics(path, env_steps: int) -> None:

@@ -18,6 +18,8 @@ LOG_STD_MAX = 2.0
 
 
 MATMUL_DTYPES = ("float32", "bfloat16")
+KERNEL_INITS = {"lecun_normal": nn.initializers.lecun_normal, "lecun_uniform": nn.initializers.lecun_uniform}
+SOFTPLUS_MIN_STD = 1e-3  # Brax's NormalTanhDistribution: scale = softplus(raw) + 0.001
 
 
 @jax.custom_vjp
@@ -60,45 +62,60 @@ def _bfloat16_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element
     return bfloat16_matmul(lhs, rhs)
 
 
-def dense(width: int, matmul_dtype: str = "float32", **kwargs) -> nn.Dense:
+def dense(width: int, matmul_dtype: str = "float32", kernel_init: str = "lecun_normal", **kwargs) -> nn.Dense:
     """``nn.Dense`` whose matmul runs in ``matmul_dtype`` (the parameters are float32 either way,
-    so a checkpoint does not depend on it)."""
+    so a checkpoint does not depend on it) and whose kernel starts from ``kernel_init``."""
     if matmul_dtype == "bfloat16":
         kwargs["dot_general"] = _bfloat16_dot
-    return nn.Dense(width, **kwargs)
+    return nn.Dense(width, kernel_init=KERNEL_INITS[kernel_init](), **kwargs)
 
 
 class MLP(nn.Module):
-    """Hidden layers of ``hidden`` units with ReLU, then a linear head of ``out`` units."""
+    """Hidden layers of ``hidden`` units with ReLU, then a linear head of ``out`` units.
+
+    ``layer_norm_at``: where LayerNorm sits in a hidden layer, ``pre_activation`` (Dense → LN →
+    ReLU, ours) or ``post_activation`` (Dense → ReLU → LN, Brax's MLP with ``layer_norm``)."""
 
     hidden: Sequence[int]
     out: int
     layer_norm: bool = False
     matmul_dtype: str = "float32"
+    layer_norm_at: str = "pre_activation"
+    kernel_init: str = "lecun_normal"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        layer = functools.partial(dense, matmul_dtype=self.matmul_dtype)
+        layer = functools.partial(dense, matmul_dtype=self.matmul_dtype, kernel_init=self.kernel_init)
         for width in self.hidden:
             x = layer(width)(x)
-            if self.layer_norm:
+            if self.layer_norm and self.layer_norm_at == "pre_activation":
                 x = nn.LayerNorm()(x)
             x = nn.relu(x)
+            if self.layer_norm and self.layer_norm_at == "post_activation":
+                x = nn.LayerNorm()(x)
         return layer(self.out)(x)
 
 
 class Actor(nn.Module):
-    """Outputs the mean and clamped log-std of the pre-tanh Gaussian."""
+    """Outputs the mean and the log-std of the pre-tanh Gaussian.
+
+    ``policy_std``: ``exp_clip`` (σ = exp(log σ), log σ clamped to [−20, 2]; ours) or ``softplus``
+    (σ = softplus(raw) + 0.001, Brax's ``NormalTanhDistribution``), returned as log σ either way."""
 
     action_size: int
     hidden: Sequence[int] = (256, 256)
     matmul_dtype: str = "float32"
+    policy_std: str = "exp_clip"
+    kernel_init: str = "lecun_normal"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden, 2 * self.action_size, matmul_dtype=self.matmul_dtype)(obs)
-        mean, log_std = jnp.split(out, 2, axis=-1)
-        return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
+        out = MLP(self.hidden, 2 * self.action_size, matmul_dtype=self.matmul_dtype,
+                  kernel_init=self.kernel_init)(obs)
+        mean, raw = jnp.split(out, 2, axis=-1)
+        if self.policy_std == "softplus":
+            return mean, jnp.log(jax.nn.softplus(raw) + SOFTPLUS_MIN_STD)
+        return mean, jnp.clip(raw, LOG_STD_MIN, LOG_STD_MAX)
 
 
 class Critic(nn.Module):
@@ -107,11 +124,14 @@ class Critic(nn.Module):
     hidden: Sequence[int] = (256, 256)
     layer_norm: bool = False
     matmul_dtype: str = "float32"
+    layer_norm_at: str = "pre_activation"
+    kernel_init: str = "lecun_normal"
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([obs, action], axis=-1)
-        return MLP(self.hidden, 1, self.layer_norm, self.matmul_dtype)(x)[..., 0]
+        return MLP(self.hidden, 1, self.layer_norm, self.matmul_dtype, self.layer_norm_at,
+                   self.kernel_init)(x)[..., 0]
 
 
 class EnsembleCritic(nn.Module):
@@ -119,9 +139,9 @@ class EnsembleCritic(nn.Module):
 
     The parameters are always stacked on a leading member axis. ``loop`` applies them member
     by member (N matmuls per layer) instead of as one batched matmul: the same function, up
-    to float rounding in the reductions. On a CPU with LayerNorm the loop is the faster one (a
-    critic's fwd+bwd, batch 512: ~12% at N = 2, ~1.5x at N = 10; without LayerNorm no faster);
-    on a GPU the batched form launches one kernel per layer for all members.
+    to float rounding in the reductions. On a CPU with LayerNorm the loop is the faster one
+    (the benchmark's ``members`` mode measures it); on a GPU the batched form launches one
+    kernel per layer for all members.
     """
 
     ensemble_size: int
@@ -129,12 +149,15 @@ class EnsembleCritic(nn.Module):
     layer_norm: bool = False
     loop: bool = False
     matmul_dtype: str = "float32"
+    layer_norm_at: str = "pre_activation"
+    kernel_init: str = "lecun_normal"
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        member_args = (self.hidden, self.layer_norm, self.matmul_dtype, self.layer_norm_at, self.kernel_init)
         if self.loop and not self.is_initializing():
             stacked = self.variables["params"]["members"]
-            member = Critic(self.hidden, self.layer_norm, self.matmul_dtype)
+            member = Critic(*member_args)
             return jnp.stack([member.apply({"params": jax.tree.map(lambda w: w[i], stacked)}, obs, action)
                               for i in range(self.ensemble_size)])
         members = nn.vmap(
@@ -145,7 +168,7 @@ class EnsembleCritic(nn.Module):
             out_axes=0,
             axis_size=self.ensemble_size,
         )
-        return members(self.hidden, self.layer_norm, self.matmul_dtype, name="members")(obs, action)
+        return members(*member_args, name="members")(obs, action)
 
 
 def tanh_gaussian_log_prob(mean: jax.Array, log_std: jax.Array, u: jax.Array) -> jax.Array:

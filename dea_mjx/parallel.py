@@ -25,6 +25,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from dea_mjx.backends import BACKENDS
 from dea_mjx.config import Config, ConfigError
 
 AXIS = "devices"
@@ -78,8 +79,9 @@ def device_count(cfg: Config) -> int:
     return math.gcd(cfg.seeds, available) if cfg.device_strategy == "seeds" else available
 
 
-def check_divisible(cfg: Config, devices: int, backend: str) -> None:
-    """One-line errors for layouts the strategy cannot split evenly."""
+def check_divisible(cfg: Config, devices: int, backend) -> None:
+    """One-line errors for layouts the strategy cannot split evenly (``backend``: its entry in
+    ``dea_mjx.backends.BACKENDS``)."""
     if devices == 1:
         return
     if cfg.device_strategy == "seeds":
@@ -87,9 +89,11 @@ def check_divisible(cfg: Config, devices: int, backend: str) -> None:
             raise ConfigError(f"device_strategy=seeds splits seeds={cfg.seeds} over devices={devices}: "
                               f"seeds must be a multiple of devices")
         return
-    if backend != "mjx":
-        raise ConfigError("device_strategy=data needs backend=mjx (host envs step on the CPU); "
-                          "use device_strategy=seeds")
+    if not backend.envs_in_program:
+        in_program = ", ".join(b.name for b in BACKENDS.values() if b.envs_in_program)
+        raise ConfigError(f"device_strategy=data needs a backend whose envs step inside the compiled "
+                          f"program (backend={in_program}); {backend.name} envs step outside it: "
+                          f"use device_strategy=seeds")
     for key in ("parallel_envs", "batch_size", "buffer_size"):
         if getattr(cfg, key) % devices:
             raise ConfigError(f"device_strategy=data splits {key}={getattr(cfg, key)} over "
@@ -97,7 +101,8 @@ def check_divisible(cfg: Config, devices: int, backend: str) -> None:
 
 
 def local_config(cfg: Config, devices: int) -> Config:
-    """One device's slice of a data-parallel seed (envs, replay rows, minibatch)."""
+    """One device's slice of a data-parallel seed: its envs, its minibatch share, and a replay
+    of ``buffer_size / D`` rows (each device's replay holds what its own envs collect)."""
     if cfg.device_strategy != "data" or devices == 1:
         return cfg
     return dataclasses.replace(cfg, parallel_envs=cfg.parallel_envs // devices,

@@ -30,8 +30,8 @@ from typing import Any, Callable, ContextManager
 
 import jax
 
-from dea_mjx.config import ConfigError
-from dea_mjx.reliability import write_atomic
+from dea_mjx.config import HOST_ONLY, ConfigError
+from dea_mjx.io import write_atomic
 
 _EVENTS = threading.local()  # per thread: programs compile on several at once (``background``)
 
@@ -109,10 +109,6 @@ def enable_cache(setting: str) -> Path | None:
     return path
 
 
-# Config keys the host loop alone reads: they never enter a compiled program.
-HOST_ONLY = ("total_steps", "warmup_steps", "eval_every", "log_every", "checkpoint_every", "keep",
-             "resume", "out_dir", "progress", "compile_cache", "regime", "seed", "env_workers",
-             "eval_workers")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "mujoco", "mujoco-mjx", "brax", "playground")
 
 
@@ -121,14 +117,14 @@ def source_hash() -> str:
     the code that lowered it."""
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
-    for path in sorted([*root.glob("dea_mjx/*.py"), *root.glob("envs/*.py")]):
-        digest.update(path.name.encode() + path.read_bytes())
+    for path in sorted([*root.glob("dea_mjx/**/*.py"), *root.glob("envs/*.py")]):
+        digest.update(str(path.relative_to(root)).encode() + path.read_bytes())
     return digest.hexdigest()
 
 
 def fingerprint(cfg) -> str:
-    """What besides the inputs decides a program: the config keys that enter it, the packages'
-    versions, the device kind and this project's source."""
+    """What besides the inputs decides a program: the config keys that enter it (the schema's
+    ``program`` fact), the packages' versions, the device kind and this project's source."""
     def version(name):
         try:
             return metadata.version(name)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -22,34 +21,7 @@ class StopRequested(RuntimeError):
     """SIGINT/SIGTERM arrived; a checkpoint was written at the last chunk boundary."""
 
 
-# ---------------------------------------------------------------- files
-
-def write_atomic(path, data: bytes | str) -> None:
-    """Writes ``data`` to ``path`` through ``<path>.tmp`` and a rename: a run stopped mid-write
-    leaves the previous file whole, never half of a new one."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    if isinstance(data, str):
-        tmp.write_text(data)
-    else:
-        tmp.write_bytes(data)
-    tmp.replace(path)
-
-
 # ---------------------------------------------------------------- memory preflight
-
-def estimate_bytes(cfg: Config, obs_size: int, action_size: int) -> dict:
-    """Replay and learner-state bytes for the whole run (all seeds), read from the shapes the
-    buffer and the learner would allocate (``jax.eval_shape``: nothing is allocated)."""
-    from dea_mjx.learner import make_learner
-    from dea_mjx.train import example_row
-
-    row = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(example_row(obs_size, action_size)))
-    learner = jax.eval_shape(make_learner(cfg, obs_size, action_size).init, jax.random.PRNGKey(0))
-    model = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(learner))
-    replay, model = cfg.seeds * cfg.buffer_size * row, cfg.seeds * model
-    return {"replay": replay, "model": model, "total": replay + model}
-
 
 def device_capacity() -> tuple[int | None, str]:
     """Bytes the default device can hold, and what it is (GPU memory or the host's RAM)."""
@@ -63,9 +35,9 @@ def device_capacity() -> tuple[int | None, str]:
         return None, "unknown"
 
 
-def preflight(cfg: Config, obs_size: int, action_size: int) -> dict:
-    """Refuses, in one line, a run whose replay and model cannot fit the device."""
-    est = estimate_bytes(cfg, obs_size, action_size)
+def preflight(cfg: Config, est: dict) -> dict:
+    """Refuses, in one line, a run whose replay and model (``est``, from
+    ``dea_mjx.train.estimate_bytes``) cannot fit the device."""
     capacity, what = device_capacity()
     if capacity is not None and est["total"] > capacity:
         raise ConfigError(

@@ -9,7 +9,6 @@ changes what it computes. The loop only moves small metric dicts off the device.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -18,13 +17,14 @@ import jax
 import numpy as np
 from omegaconf import OmegaConf
 
-from dea_mjx import parallel, reliability
+from dea_mjx import backends, parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
 from dea_mjx.config import Config, ConfigError
-from dea_mjx.drivers import DRIVERS
+from dea_mjx.io import host_description, write_atomic, write_json
 from dea_mjx.learner import critic_loop
 from dea_mjx.logger import MetricsLogger, truncate_metrics
 from dea_mjx.programs import Programs, cache_label, enable_cache, fingerprint
+from dea_mjx.train import estimate_bytes
 
 
 def make_out_dir(cfg: Config) -> Path:
@@ -52,26 +52,26 @@ def resolved_config(cfg: Config, backend: str) -> dict:
     return {**cfg.to_dict(), "backend": backend, "hidden_sizes": list(cfg.hidden_sizes)}
 
 
-def write_config(cfg: Config, out: Path, backend: str, spread: parallel.Spread) -> None:
-    resolved = resolved_config(cfg, backend)
+def write_config(cfg: Config, out: Path, backend: backends.Backend, spread: parallel.Spread) -> None:
+    resolved = resolved_config(cfg, backend.name)
     resolved["derived"] = {"replay_ratio": cfg.replay_ratio, "vector_steps": cfg.vector_steps,
                            "total_updates": total_updates(cfg, backend),
                            "platform": jax.default_backend(),
                            "critic_members": "loop" if critic_loop(cfg) else "vmap", **spread.describe()}
-    reliability.write_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(resolved)))
+    write_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(resolved)))
 
 
-def total_updates(cfg: Config, backend: str) -> int:
-    """Gradient updates per seed the run will make (host: the warm-up's last step learns)."""
-    learning = cfg.vector_steps - cfg.warmup_vector_steps + (backend == "host" and cfg.warmup_vector_steps > 0)
-    return max(0, learning) * cfg.updates_per_step
+def total_updates(cfg: Config, backend: backends.Backend) -> int:
+    """Gradient updates per seed the run will make (its driver says: the host one learns from
+    the warm-up's last step)."""
+    return backend.driver_class().updates_per_seed(cfg)
 
 
 def save_params(out: Path, learner_state) -> None:
-    """The final learner state (params, targets, κ, α, optimiser states) as msgpack."""
+    """The final learner state (params, targets, the rule's own, α, optimiser states) as msgpack."""
     from flax import serialization
 
-    reliability.write_atomic(out / "params.msgpack", serialization.to_bytes(jax.device_get(learner_state)))
+    write_atomic(out / "params.msgpack", serialization.to_bytes(jax.device_get(learner_state)))
 
 
 def log_points(cfg: Config, start: int) -> list[int]:
@@ -103,33 +103,33 @@ def check_devices(out: Path, spread: parallel.Spread) -> None:
         raise ConfigError(f"resume=true cannot change {change}; start a new out_dir instead")
 
 
-def header(cfg: Config, backend: str, spread: parallel.Spread) -> list[str]:
+def header(cfg: Config, backend: backends.Backend, spread: parallel.Spread) -> list[str]:
     """What the run is, before the first compile; plus one-line warnings for odd scales."""
     updates = total_updates(cfg, backend)
-    lines = [f"dea_mjx: {cfg.env} ({backend}) on {spread.describe()['device_kind']} x{spread.devices}"
+    lines = [f"dea_mjx: {cfg.env} ({backend.name}) on {spread.describe()['device_kind']} x{spread.devices}"
              f" | {cfg.algo} N={cfg.ensemble_size} | {cfg.parallel_envs} envs x {cfg.seeds} seeds"
              f" | {cfg.total_steps:,} env steps, {updates:,} updates per seed"
              f" (U={cfg.updates_per_step}, batch {cfg.batch_size}, replay ratio {cfg.replay_ratio:.3g})"]
     if updates < 1000:
         lines.append(f"warning: this run makes only {updates} gradient updates per seed; "
                      f"raise total_steps or updates_per_step for a real run")
-    if backend == "mjx" and cfg.parallel_envs >= 256 and jax.default_backend() == "cpu":
-        lines.append(f"warning: {cfg.parallel_envs} mjx envs on a CPU step at roughly 1-3k env "
-                     f"steps/s; this size is meant for a GPU")
+    if backend.envs_in_program and cfg.parallel_envs >= 256 and jax.default_backend() == "cpu":
+        lines.append(f"warning: {cfg.parallel_envs} {backend.name} envs on a CPU step at a few "
+                     f"thousand env steps/s at most; this size is meant for a GPU")
     return lines
 
 
 def train(cfg: Config) -> dict:
     """Runs (or, with resume=true, continues) one job; returns its summary."""
-    from envs import get_task, resolve_backend
+    from envs import get_task
 
     started = time.time()
     task = get_task(cfg.env)
-    backend = resolve_backend(task, cfg.backend)
+    backend = backends.resolve(task, cfg.backend)
     devices = parallel.device_count(cfg)
     parallel.check_divisible(cfg, devices, backend)
     spread = parallel.Spread(cfg, devices)
-    estimate = reliability.preflight(cfg, task.obs_size, task.action_size)
+    estimate = reliability.preflight(cfg, estimate_bytes(cfg, task.obs_size, task.action_size))
     startup = {"device_ready_s": time.time() - started}  # the backend is up: preflight asked it
     out = make_out_dir(cfg)
     if cfg.resume:
@@ -153,7 +153,7 @@ def train(cfg: Config) -> dict:
     try:
         with reliability.SignalStop() as stop:
             startup["driver_start_s"] = time.time() - started
-            driver = DRIVERS[backend](cfg, spread, programs)
+            driver = backend.driver_class()(cfg, spread, programs)
             startup["driver_ready_s"] = time.time() - started  # envs built, init run, chunk compiled
             if meta:
                 driver.restore(ckpt, ckpt.latest())
@@ -166,12 +166,13 @@ def train(cfg: Config) -> dict:
             driver.close()
     save_params(out, driver.learner())
     stats = jax.devices()[0].memory_stats() or {}
-    summary |= {"out_dir": str(out), "backend": backend, "device": jax.devices()[0].device_kind,
+    summary |= {"out_dir": str(out), "backend": backend.name, "device": jax.devices()[0].device_kind,
+                "host": host_description(),
                 "compile": programs.summary() | {"cache_dir": cache_label(cfg.compile_cache)},
                 "peak_device_bytes": stats.get("peak_bytes_in_use"),
                 "estimated_bytes": estimate["total"], **spread.describe(),
                 "replica_gap": spread.replica_gap(driver.state.learner)}
-    reliability.write_atomic(out / "summary.json", json.dumps(summary, indent=2))
+    write_json(out / "summary.json", summary)
     return summary
 
 
@@ -190,19 +191,20 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
         startup.setdefault("first_chunk_done_s", time.time() - started)
         before, iteration = iteration * E, end
         record = {"env_steps": end * E, "time/sps": (end * E - before) / max(time.time() - tick, 1e-9),
-                  "time/elapsed": time.time() - t0, "time/learning": learning, **metrics}
+                  "time/learning": learning, **metrics}
         final = end == points[-1]
-        if learning and (final or reliability.due(cfg.eval_every, before, end * E)):
+        if learning and (final or eval_due(cfg, before, end * E)):
             logger.status("evaluating")
             evaluating = time.time()
             record["eval/return"] = driver.evaluate(meta["eval_count"])
             evaluate_s += time.time() - evaluating
             meta = meta | {"eval_count": meta["eval_count"] + 1, "last_eval": _listify(record["eval/return"])}
         record["updates"] = driver.updates()
+        record["time/elapsed"] = time.time() - t0  # after the evaluation: the clock wall_s reads
         logger.log(record)
         if learning and first_learning_log is None:
             first_learning_log = time.time() - started
-        meta = meta | {"iteration": end, "env_steps": end * E, "elapsed": time.time() - t0}
+        meta = meta | {"iteration": end, "env_steps": end * E, "elapsed": record["time/elapsed"]}
         reliability.check_finite(metrics, driver.learner(), end * E, ckpt.latest())
         if final or stop.requested or reliability.due(cfg.checkpoint_every, before, end * E):
             driver.save(ckpt, end * E, meta)
@@ -210,11 +212,20 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
             raise reliability.StopRequested(
                 f"stopped by {stop.requested} at env_steps={end * E:,}; checkpoint written: "
                 f"continue with: python -m dea_mjx.run resume=true out_dir={out}")
+    # wall_s is the last log point's time/elapsed: one clock for the summary and the curve.
     return {"env_steps": iteration * E, "eval_return": meta["last_eval"],
-            "wall_s": time.time() - t0, "start_to_first_learning_log_s": first_learning_log,
+            "wall_s": meta["elapsed"], "start_to_first_learning_log_s": first_learning_log,
             "evaluate_s": evaluate_s,  # this process's evaluations, in wall_s
-            "step_split": driver.step_split() if hasattr(driver, "step_split") else None,
+            "step_split": driver.step_split(),
             "startup": startup | {"first_learning_log_s": first_learning_log}}
+
+
+def eval_due(cfg: Config, before: int, after: int) -> bool:
+    """Whether a log point in (before, after] env steps evaluates (the last one always does):
+    at multiples of ``eval_every``, except one closer to the end than half an interval, whose
+    evaluation would show much the same policy as the end's and so count one point twice."""
+    near_end = cfg.total_steps - after < cfg.eval_every / 2
+    return reliability.due(cfg.eval_every, before, after) and not near_end
 
 
 def _listify(x):

@@ -33,10 +33,11 @@ def quiet_compiler_notices() -> None:
 
 
 def make_mjx(name: str, num_envs: int, episode_length: int | None = None,
-             action_repeat: int | None = None, seeds_axis: str | None = None) -> MjxVecEnv:
+             action_repeat: int | None = None, seeds_axis: str | None = None,
+             autoreset: str = "fresh") -> MjxVecEnv:
     task = get_task(name)
     resolve_backend(task, "mjx")
-    return MjxVecEnv(task, num_envs, episode_length, action_repeat, seeds_axis)
+    return MjxVecEnv(task, num_envs, episode_length, action_repeat, seeds_axis, autoreset)
 
 
 def make_host(name: str, seeds: list[int], episode_length: int | None = None,

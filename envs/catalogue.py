@@ -12,6 +12,8 @@ from __future__ import annotations
 import functools
 import re
 
+from envs.types import Task
+
 # Playground ports whose name is not the CamelCase of dm_control's domain and task.
 PLAYGROUND_ALIASES = {"BallInCup": ("ball_in_cup", "catch"), "PointMass": ("point_mass", "easy")}
 BRAX_SKIP = ("fast", "swimmer")  # Brax's test env; swimmer has no mjx pipeline in Brax
@@ -85,8 +87,6 @@ def names() -> dict[str, tuple[str, ...]]:
 def describe(name: str):
     """The Task for a catalogue name, its sizes read from the env of its default backend;
     None when no installed package offers the name."""
-    from envs.tasks import Task
-
     backends = names().get(name)
     if backends is None:
         return None
@@ -110,7 +110,6 @@ def _dm_control_task(name, backends, pair):
     import numpy as np
     from dm_control import suite
 
-    from envs.tasks import Task
 
     env = suite.load(*pair)
     obs = sum(int(np.prod(spec.shape)) for spec in env.observation_spec().values())
@@ -122,7 +121,6 @@ def _dm_control_task(name, backends, pair):
 
 def _playground_task(name, backends, port, pair):
     from envs.optional import playground_registry
-    from envs.tasks import Task
 
     registry = playground_registry()
     env = registry.load(port, config_overrides={"impl": "jax"})
@@ -136,7 +134,6 @@ def _playground_task(name, backends, port, pair):
 def _brax_task(name, backends):
     from brax import envs
 
-    from envs.tasks import Task
 
     env = envs.get_environment(name, backend="mjx")
     return Task(name, backends, int(env.observation_size), int(env.action_size),

@@ -5,6 +5,10 @@ trainer's ``lax.scan``. Auto-reset happens here rather than in Brax's or Playgro
 wrappers because both lose what off-policy learning needs: Playground's auto-reset drops the
 final observation (its issue #305) and Brax's episode wrapper folds truncation into ``done``.
 We keep the observation *before* the reset and separate ``terminated`` from ``truncated``.
+
+``autoreset``: a finished env restarts from a ``fresh`` random reset (a new initial state each
+episode), or from its own ``first_state`` again, as Brax's and Playground's training wrappers
+do (they cache each env's first state and return to it).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ class MjxState:
     key: jax.Array  # [E] one key per env, for its next reset
     t: jax.Array  # [E] steps taken in the current episode (agent steps)
     episode_return: jax.Array  # [E] return so far in the current episode
+    first: Any = None  # autoreset="first_state": each env's first upstream state, to restart from
 
 
 @functools.cache
@@ -73,10 +78,16 @@ class MjxVecEnv:
     all seeds keeps the reset a real branch, where a per-seed (batched) predicate would turn
     ``lax.cond`` into a select that computes a full reset on every step."""
 
+    AUTORESETS = ("fresh", "first_state")
+
     def __init__(self, task: Task, num_envs: int, episode_length: int | None = None,
-                 action_repeat: int | None = None, seeds_axis: str | None = None):
+                 action_repeat: int | None = None, seeds_axis: str | None = None,
+                 autoreset: str = "fresh"):
+        if autoreset not in self.AUTORESETS:
+            raise ValueError(f"autoreset must be one of {', '.join(self.AUTORESETS)}, got {autoreset!r}")
         self.task = task
         self.seeds_axis = seeds_axis
+        self.autoreset = autoreset
         self.env, step_one, reset_one = upstream_programs(task)
         self.num_envs = num_envs
         self.episode_length = episode_length or task.episode_length
@@ -97,6 +108,7 @@ class MjxVecEnv:
             key=jax.random.split(k_next, self.num_envs),
             t=jnp.zeros((self.num_envs,), jnp.int32),
             episode_return=jnp.zeros((self.num_envs,)),
+            first=inner if self.autoreset == "first_state" else None,
         )
         return state, inner.obs
 
@@ -134,7 +146,7 @@ class MjxVecEnv:
 
         # Resetting costs about a step; skip it when no env finished (most steps).
         def with_reset(inner):
-            fresh = self._reset_all(reset_keys)
+            fresh = state.first if self.autoreset == "first_state" else self._reset_all(reset_keys)
             pick = lambda f, o: jnp.where(finished.reshape((-1,) + (1,) * (o.ndim - 1)), f, o)
             return jax.tree.map(pick, fresh, inner)
 
@@ -147,5 +159,6 @@ class MjxVecEnv:
             key=jnp.where(finished[:, None], keys, state.key),
             t=jnp.where(finished, 0, t),
             episode_return=jnp.where(finished, 0.0, state.episode_return + reward),
+            first=state.first,
         )
         return new_state, EnvStep(inner.obs, next_obs, reward, terminated, truncated)

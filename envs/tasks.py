@@ -7,29 +7,11 @@ the real builders, so the table (``python -m envs``) stays honest without buildi
 from __future__ import annotations
 
 import difflib
-from dataclasses import dataclass
+from typing import Callable
 
-BACKENDS = ("mjx", "host")
+from envs.types import Task
 
-
-@dataclass(frozen=True)
-class Task:
-    name: str
-    backends: tuple[str, ...]  # the first one is the default
-    obs_size: int
-    action_size: int
-    source: str
-    episode_length: int = 1000
-    action_repeat: int = 1
-    brax_name: str | None = None  # Brax env (backend="mjx")
-    playground_name: str | None = None  # MuJoCo Playground dm_control_suite port
-    gymnasium_id: str | None = None  # Gymnasium MuJoCo v5
-    dm_control: tuple[str, str] | None = None  # (domain, task) of the dm_control suite
-    mjx_port: str | None = None  # our MJX port of a host task (envs/ports.py)
-
-    @property
-    def default_backend(self) -> str:
-        return self.backends[0]
+BACKENDS = ("mjx", "host")  # the backends this package builds envs for
 
 
 def _gym(name: str, obs: int, act: int, ported: bool = False) -> Task:
@@ -89,10 +71,20 @@ class TaskError(ValueError):
     """A task or backend that does not exist; the message lists the valid choices."""
 
 
+# Further places tasks come from (``name -> Task or None``), asked in order after the table
+# and before the catalogue: a backend that brings tasks of its own adds its source here.
+TASK_SOURCES: list[Callable[[str], Task | None]] = []
+
+
 def get_task(name: str) -> Task:
-    """A curated task, else any task an installed package offers (``envs.catalogue``)."""
+    """A curated task, else one a registered source offers, else any task an installed
+    package offers (``envs.catalogue``)."""
     if name in TASKS:
         return TASKS[name]
+    for source in TASK_SOURCES:
+        task = source(name)
+        if task is not None:
+            return task
     from envs import catalogue
 
     task = catalogue.describe(name)

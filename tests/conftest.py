@@ -1,6 +1,5 @@
 """Shared test setup: CPU only, and small helpers."""
 
-import importlib.util
 import os
 import time
 from pathlib import Path
@@ -33,15 +32,6 @@ def merged(*arg_lists) -> list[str]:
         for arg in args:
             out[arg.split("=", 1)[0]] = arg
     return list(out.values())
-
-
-def load_tool(name: str):
-    """``tools/<name>.py`` as a module (tools/ is scripts, not a package)."""
-    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture

@@ -57,14 +57,25 @@ def test_dea_gradient_in_kappa_is_disagreement():
 
 
 def test_rules_table():
+    from dea_mjx.config import Config
+    from dea_mjx.rules import RULES
+
     q = jnp.array([[1.0, 5.0], [3.0, 2.0], [2.0, 9.0]])
     mask = jnp.array([True, False, True])
-    np.testing.assert_allclose(agg.target_reference("sac", q, 0.0, mask), [1.0, 2.0])
-    np.testing.assert_allclose(agg.target_reference("redq", q, 0.0, mask), [1.0, 5.0])
-    np.testing.assert_allclose(agg.actor_reference("redq", q, 0.0), [2.0, 16.0 / 3.0], rtol=1e-6)
-    np.testing.assert_allclose(agg.actor_reference("sac", q, 0.0), [1.0, 2.0])
-    with pytest.raises(ValueError, match="unknown rule 'td3'"):
-        agg.actor_reference("td3", q, 0.0)
+    np.testing.assert_allclose(agg.ensemble_min(q), [1.0, 2.0])
+    np.testing.assert_allclose(agg.subset_min(q, mask), [1.0, 5.0])
+    cfg = Config(algo="redq", ensemble_size=3, redq_subset_size=2)
+    np.testing.assert_allclose(RULES["redq"].actor_reference(cfg, q, ()), [2.0, 16.0 / 3.0], rtol=1e-6)
+    np.testing.assert_allclose(RULES["sac"].actor_reference(cfg, q, ()), [1.0, 2.0])
+    np.testing.assert_allclose(RULES["sac"].target_reference(cfg, q, (), jax.random.PRNGKey(0)), [1.0, 2.0])
+    # REDQ's target: the min over the subset its key draws (the draw is the mask's function).
+    key = jax.random.PRNGKey(3)
+    drawn = agg.random_subset_mask(key, 3, 2)
+    np.testing.assert_allclose(RULES["redq"].target_reference(cfg, q, (), key), agg.subset_min(q, drawn))
+    kappa = RULES["dea"].init(Config(kappa_bar_init=-0.5, kappa_init=0.25))
+    np.testing.assert_allclose(RULES["dea"].target_reference(cfg, q, kappa, key), agg.dea(q, -0.5), rtol=1e-6)
+    np.testing.assert_allclose(RULES["dea"].actor_reference(cfg, q, kappa), agg.dea(q, 0.25), rtol=1e-6)
+    assert set(RULES) == {"dea", "redq", "sac"}
 
 
 def test_redq_subset_has_distinct_members_and_changes():

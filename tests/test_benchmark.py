@@ -1,15 +1,17 @@
-"""``tools/benchmark.py --quick``: one row of each kind, and the JSON names who is who."""
+"""``python -m dea_mjx.bench --quick``: one row of each kind, and the JSON names who is who."""
 
 import json
 
+import importlib
+
 import pytest
 
-from conftest import load_tool
+from dea_mjx import bench as benchmark
+from dea_mjx.bench import kernels
 
 
 @pytest.mark.slow
 def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
-    benchmark = load_tool("benchmark")
     out = tmp_path / "bench.json"
     benchmark.main(["--quick", "--modes", "massive,peer", "--parallel", "2", "--out", str(out)])
     report = json.loads(out.read_text())
@@ -30,7 +32,6 @@ def test_quick_rows_name_ours_the_peer_and_the_ceiling(tmp_path):
 
 @pytest.mark.slow
 def test_loop_row_splits_a_real_host_run_and_sets_it_beside_the_call_alone(tmp_path):
-    benchmark = load_tool("benchmark")
     out = tmp_path / "bench.json"
     benchmark.main(["--quick", "--modes", "loop", "--seeds", "1", "--workers", "0,1", "--out", str(out)])
     here, there = json.loads(out.read_text())["results"]
@@ -46,7 +47,6 @@ def test_loop_row_splits_a_real_host_run_and_sets_it_beside_the_call_alone(tmp_p
 def test_interleaved_rows_take_their_repeats_in_turn():
     """Side-by-side rows share the machine's noise: each call warms once, then the repeats go
     A, B, A, B, ... and each row's median comes from its own timings."""
-    benchmark = load_tool("benchmark")
     order = []
     calls = [lambda name=name: order.append(name) for name in "ab"]
     timings = benchmark.interleaved(calls, 3)
@@ -58,7 +58,6 @@ def test_interleaved_rows_take_their_repeats_in_turn():
 
 
 def test_dtype_rows_pair_float32_and_bfloat16_timed_in_turn(monkeypatch):
-    benchmark = load_tool("benchmark")
     clock = iter([0.0, 1.0, 1.0, 3.0] + [t for i in range(5) for t in (10 * i, 10 * i + 0.5, 10 * i + 1, 10 * i + 1.25)])
     monkeypatch.setattr(benchmark.time, "perf_counter", lambda: next(clock))
     callers = [(lambda: None, {"seeds": 1, "kind": "dea"}), (lambda: None, {"seeds": 1, "kind": "dea"})]
@@ -71,7 +70,6 @@ def test_dtype_rows_pair_float32_and_bfloat16_timed_in_turn(monkeypatch):
 def test_launch_counts_read_the_entry_and_the_largest_loop_body_from_hlo_text():
     """A hand-written module: fusion bodies and reduction operators are not launches; the loop
     body's fusions and GEMM custom call are; get-tuple-element and friends are not."""
-    benchmark = load_tool("benchmark")
     hlo = """HloModule step
 %fused_computation (p: f32[4]) -> f32[4] {
   %p = f32[4]{0} parameter(0)
@@ -106,7 +104,7 @@ ENTRY %main (x: f32[4]) -> f32[] {
   ROOT %sum = f32[] reduce(%y, %c), dimensions={0}, to_apply=%add
 }
 """
-    counts = benchmark.launches(hlo)
+    counts = kernels.launches(hlo)
     assert counts["entry"] == 1  # the reduce
     assert counts["largest_loop_body"] == 2
     assert counts["largest_loop_body_by_opcode"] == {"fusion": 1, "custom-call": 1}
@@ -116,7 +114,6 @@ def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trac
     """Hand-written traces: on a GPU only the stream lines' kernels count (the derived "XLA Ops"
     line repeats them; host events are not kernels); on a CPU, XLA's runtime threads' events
     less the runtime's own calls and "end:" marks."""
-    benchmark = load_tool("benchmark")
     meta = lambda kind, pid, tid, name: {"ph": "M", "name": kind, "pid": pid, "tid": tid,  # noqa: E731
                                          "args": {"name": name}}
     event = lambda pid, tid, name, dur: {"ph": "X", "pid": pid, "tid": tid, "name": name, "dur": dur}  # noqa: E731
@@ -125,14 +122,14 @@ def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trac
            meta("thread_name", 9, 3, "python"),
            event(1, 7, "loop_fusion", 10.0), event(1, 7, "loop_fusion", 10.0), event(1, 7, "gemm", 30.0),
            event(1, 2, "loop_fusion", 11.0), event(9, 3, "PjitFunction(step)", 500.0)]
-    table = benchmark.kernel_table(gpu, updates=2)
+    table = kernels.kernel_table(gpu, updates=2)
     assert table["busy_us_per_update"] == 25.0 and table["kernels_per_update"] == 1.5
     assert table["top"][0] == {"name": "gemm", "per_update": 0.5, "us_per_update": 15.0, "share": 0.6}
     assert table["top"][1]["name"] == "loop_fusion" and table["top"][1]["per_update"] == 1.0
     assert table["device_lines"] == ["Stream #7(Compute)", "XLA Ops"]
     assert table["by_class"] == {"matmul": {"us_per_update": 15.0, "per_update": 0.5, "share": 0.6},
                                  "elementwise": {"us_per_update": 10.0, "per_update": 1.0, "share": 0.4}}
-    kinds = {name: benchmark.kernel_class(name) for name in (
+    kinds = {name: kernels.kernel_class(name) for name in (
         "gemm_fusion_dot_52", "sm90_xmma_gemm_f32f32_tf32f32_f32_tn_n", "memcpy32_post",
         "input_reduce_fusion_12", "loop_dynamic_update_slice_fusion_8", "loop_add_fusion_3",
         "void potrf_cta_lower_batch<float, float, 16>", "ynn_fusion.1", "cudaLaunch")}
@@ -145,11 +142,11 @@ def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trac
            meta("thread_name", 9, 4, "tf_XLAEigen/1"),
            event(9, 4, "ynn_fusion.1", 4.0), event(9, 4, "end: ynn_fusion", 1.0),
            event(9, 4, "ThunkExecutor::Execute", 9.0), event(9, 3, "ynn_fusion.1", 7.0)]
-    table = benchmark.kernel_table(cpu, updates=1)
+    table = kernels.kernel_table(cpu, updates=1)
     assert table["busy_us_per_update"] == 4.0 and [k["name"] for k in table["top"]] == ["ynn_fusion.1"]
 
 
-@pytest.mark.parametrize("tool", ["benchmark", "brax_peer"])
+@pytest.mark.parametrize("tool", ["dea_mjx.bench", "dea_mjx.peer"])
 def test_the_measuring_tools_drop_the_notices_the_cli_drops(tool):
     """Both tools build cheetah-run in their own process (the loop rows, the peer's Playground
     env): without the CLI's filters each compile of it logs MuJoCo's ``settotalmass`` warning."""
@@ -158,7 +155,7 @@ def test_the_measuring_tools_drop_the_notices_the_cli_drops(tool):
     absl = logging.getLogger("absl")
     absl.filters = [f for f in absl.filters if type(f).__name__ != "_NoTotalMass"]
     with pytest.raises(SystemExit):
-        load_tool(tool).main(["--help"])
+        importlib.import_module(tool).main(["--help"])
     assert any(type(f).__name__ == "_NoTotalMass" for f in absl.filters)
 
 

@@ -49,10 +49,11 @@ def test_the_headline_command_is_a_real_massive_run():
 
 def test_header_says_what_runs_and_warns_on_tiny_or_cpu_sized_runs():
     from dea_mjx import parallel
+    from dea_mjx.backends import BACKENDS
     from dea_mjx.runner import header
 
     cfg = load_config(["env=ant", "parallel_envs=1024", "total_steps=2048", "warmup_steps=1024"])
-    lines = header(cfg, "mjx", parallel.Spread(cfg, 1))
+    lines = header(cfg, BACKENDS["mjx"], parallel.Spread(cfg, 1))
     assert "ant (mjx)" in lines[0] and "dea N=10" in lines[0] and "1024 envs x 1 seeds" in lines[0]
     assert "8 updates per seed" in lines[0] and "replay ratio 4" in lines[0]
     assert any("only 8 gradient updates" in line for line in lines)

@@ -8,7 +8,8 @@ from conftest import random_batch
 
 from dea_mjx import aggregation as agg
 from dea_mjx.config import Config
-from dea_mjx.learner import critic_loop, kappa_bar_loss, kappa_loss, make_learner
+from dea_mjx.learner import critic_loop, make_learner
+from dea_mjx.rules import kappa_bar_loss, kappa_loss
 
 GAMMA = 0.99
 
@@ -223,8 +224,8 @@ def test_learning_sanity_on_fixed_dataset():
     assert loss[-20:].mean() < 0.5 * loss[:20].mean()
     # Early residuals are negative (y exceeds Q̃), so κ̄ is pushed down and κ up.
     assert float(metrics["kappa/bar_residual"][0]) < 0 and float(metrics["kappa/actor_residual"][0]) < 0
-    assert float(agg.kappa_from_rho(state.rho_bar)) < -0.8
-    assert float(agg.kappa_from_rho(state.rho)) > 0.0
+    assert float(agg.kappa_from_rho(state.rule.rho_bar)) < -0.8
+    assert float(agg.kappa_from_rho(state.rule.rho)) > 0.0
 
 
 def jaxpr_eqns(jaxpr):

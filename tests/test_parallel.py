@@ -69,17 +69,19 @@ def test_seeds_over_two_devices_match_one_device_runs_and_data_parallel_tracks_o
 
 
 def test_bad_device_layouts_are_one_line_errors():
+    from dea_mjx.backends import BACKENDS
     from dea_mjx.config import ConfigError, load_config
     from dea_mjx import parallel
 
+    mjx, host = BACKENDS["mjx"], BACKENDS["host"]
     cfg = load_config(["devices=2", "seeds=3"])
     with pytest.raises(ConfigError, match="seeds must be a multiple of devices"):
-        parallel.check_divisible(cfg, 2, "mjx")
+        parallel.check_divisible(cfg, 2, mjx)
     cfg = load_config(["devices=2", "device_strategy=data", "parallel_envs=3"])
     with pytest.raises(ConfigError, match="parallel_envs=3 over devices=2"):
-        parallel.check_divisible(cfg, 2, "mjx")
-    with pytest.raises(ConfigError, match="needs backend=mjx"):
-        parallel.check_divisible(load_config(["env=Hopper-v5", "device_strategy=data", "parallel_envs=2"]), 2, "host")
+        parallel.check_divisible(cfg, 2, mjx)
+    with pytest.raises(ConfigError, match=r"needs a backend whose envs step inside the compiled program \(backend=mjx\)"):
+        parallel.check_divisible(load_config(["env=Hopper-v5", "device_strategy=data", "parallel_envs=2"]), 2, host)
     with pytest.raises(ConfigError, match="only 1 cpu device"):
         parallel.device_count(load_config(["devices=4"]))
 

@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import load_tool
+from dea_mjx import kappa_signals as signals
+from dea_mjx import report as report_module
 
 
 @pytest.fixture(scope="module")
 def report():
-    return load_tool("report")
+    return report_module
 
 
 def write_run(path: Path, cfg: dict, rows: list[dict]) -> None:
@@ -85,7 +86,6 @@ def test_kappa_signals_restores_the_run_and_splits_the_sign_by_terminal_rows(tmp
                 "batch_size=16", "hidden_sizes=[16]", "log_every=100", "eval_every=0",
                 "eval_episodes=1", "episode_length=200", "progress=false", "checkpoint_every=200",
                 "keep=5", f"out_dir={out}"]) == 0
-    signals = load_tool("kappa_signals")
     assert signals.main([str(out), "--every-checkpoint", "--samples", "256",
                          "--json", str(tmp_path / "s.json")]) == 0
     rows = json.loads((tmp_path / "s.json").read_text())["rows"]

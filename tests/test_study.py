@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from conftest import load_tool
+from dea_mjx import study
 
 SMALL = ["parallel_envs=2", "warmup_steps=32", "batch_size=16", "hidden_sizes=[16]",
          "episode_length=20", "eval_episodes=1", "progress=false"]
@@ -20,7 +20,6 @@ SMALL = ["parallel_envs=2", "warmup_steps=32", "batch_size=16", "hidden_sizes=[1
 
 @pytest.mark.slow
 def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
-    study = load_tool("study")
     spec = tmp_path / "tiny.yaml"
     spec.write_text(json.dumps({"name": "tiny", "cells": [  # JSON is YAML
         {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 96, "cost_s": 1, "extra": SMALL},
@@ -50,7 +49,6 @@ def test_cells_finish_or_are_kept_partial_and_redone(tmp_path):
 def test_a_cut_cell_that_checkpoints_resumes_to_the_uncut_result(tmp_path, monkeypatch):
     """A cell with ``checkpoint_every`` cut mid-run goes on from its checkpoint next time, and
     ends with the metrics of the same cell run uncut (a resume is exact)."""
-    study = load_tool("study")
     spec = tmp_path / "ckpt.yaml"
     spec.write_text(json.dumps({"name": "ckpt", "cells": [
         {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 1920, "cost_s": 1,
@@ -91,7 +89,6 @@ def left_by_a_killed_study(tmp_path, env_steps: int, started: float, run_pid=Non
     checkpoint at ``env_steps``, the attempt's record and no ``cell.json``. Returns the study
     module, the spec, the cell, the results root and the attempt's folder."""
     import socket
-    study = load_tool("study")
     spec = tmp_path / "s.yaml"
     spec.write_text(json.dumps({"name": "s", "cells": [
         {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 100, "cost_s": 1}]}))
@@ -169,7 +166,6 @@ for i in range(seeds):  # as tools/brax_peer.py: seeds in turn, a finished one s
 
 
 def test_a_cut_peer_cell_keeps_its_finished_seeds_and_trains_only_the_rest(tmp_path, monkeypatch):
-    study = load_tool("study")
     monkeypatch.setattr(study, "command", lambda cell, run_dir: [
         study.sys.executable, "-c", FAKE_PEER, str(run_dir), str(cell["seeds"]), str(cell["steps"])])
     spec = tmp_path / "peer.yaml"
@@ -195,7 +191,6 @@ def test_a_cut_peer_cell_keeps_its_finished_seeds_and_trains_only_the_rest(tmp_p
 def test_a_sigterm_cuts_the_running_cell_keeps_it_and_packs_it(tmp_path, monkeypatch):
     """``timeout`` and schedulers send SIGTERM before they kill: the study cuts the cell as its
     deadline would, so the peer's finished seed reaches the tar instead of being lost."""
-    study = load_tool("study")
     monkeypatch.setattr(study, "command", lambda cell, run_dir: [
         study.sys.executable, "-c", FAKE_PEER, str(run_dir), str(cell["seeds"]), str(cell["steps"])])
     spec = tmp_path / "peer.yaml"
@@ -232,7 +227,6 @@ def test_a_cell_evaluates_evals_times_the_last_at_its_end(steps):
     from dea_mjx.reliability import due
     from dea_mjx.runner import log_points
 
-    study = load_tool("study")
     cell = {"task": "cheetah-run", "algo": "dea", "regime": "interactive", "seeds": 10, "steps": steps,
             "name": "dea"}
     keys = [a for a in study.command(cell, "RUN")[3:] if not a.startswith("out_dir=")]
@@ -244,7 +238,6 @@ def test_a_cell_evaluates_evals_times_the_last_at_its_end(steps):
 
 
 def test_an_attempt_of_the_cell_before_its_keys_changed_is_no_estimate(tmp_path):
-    study = load_tool("study")
     cell = {"task": "cheetah-run", "algo": "dea", "seeds": 10, "steps": 100, "cost_s": 500, "name": "dea"}
     partial = tmp_path / "cheetah-run" / "dea.partial"
     partial.mkdir(parents=True)
@@ -257,7 +250,6 @@ def test_an_attempt_of_the_cell_before_its_keys_changed_is_no_estimate(tmp_path)
 
 def fake_cell(root, cell, state, fraction=1.0, ran_in=None):
     """A cell folder as ``run_cell`` leaves one, written by hand."""
-    study = load_tool("study")
     folder = study.cell_dir(root, cell, "" if state == "done" else ".partial")
     (folder / "checkpoints").mkdir(parents=True)
     where = ran_in or str(folder)
@@ -270,7 +262,6 @@ def fake_cell(root, cell, state, fraction=1.0, ran_in=None):
 
 
 def test_cells_run_elsewhere_are_imported_where_they_add_and_pointed_at_their_new_folder(tmp_path):
-    study = load_tool("study")
     spec = tmp_path / "tiny.yaml"
     spec.write_text(json.dumps({"name": "tiny", "cells": [
         {"task": "cartpole-balance", "algo": algo, "seeds": 1, "steps": 96} for algo in ("dea", "sac", "redq")]}))

@@ -14,9 +14,9 @@ from conftest import merged
 from dea_mjx.config import ConfigError, load_config
 from dea_mjx.logger import read_metrics
 from dea_mjx.run import main
-from dea_mjx.drivers import seed_keys
+from dea_mjx.backends.common import seed_keys
 from dea_mjx.runner import train
-from dea_mjx.train import make_mjx_train
+from dea_mjx.backends.mjx import make_mjx_train
 from envs import MjxVecEnv, get_task
 
 TINY = ["env=cartpole-balance", "parallel_envs=2", "total_steps=160", "warmup_steps=64",
@@ -96,9 +96,10 @@ def test_metrics_file_is_complete(tmp_path):
     assert [r["env_steps"] for r in rows] == [32, 64, 96, 128, 160]  # warm-up ends at 64
     assert "critic/loss" not in rows[0] and "train/episodes" in rows[0]
     last = rows[-1]
-    for key in ("eval/return", "time/sps", "critic/loss", "kappa/bar", "kappa/actor", "alpha/value",
+    for key in ("eval/return", "time/sps", "critic/loss", "alpha/value",
                 "actor/entropy", "ensemble/disagreement", "updates"):
         assert key in last, key
+    assert "kappa/bar" not in last  # a rule logs only the parameters it has: REDQ learns no κ
     assert last["updates"] == (160 - 64) // 2
     assert (tmp_path / "config.yaml").exists() and (tmp_path / "params.msgpack").exists()
     assert any((tmp_path / "tb").iterdir())
@@ -142,7 +143,10 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
     (["batch_size=512", "buffer_size=100"], "batch_size=512 is larger than buffer_size=100"),
     (["regime=huge"], "unknown regime 'huge'; choose one of: interactive, sample_efficient, massive"),
     (["kappa_bar_init=1.5"], "kappa_bar_init must lie in (-1, 1)"),
-    (["env=ant", "env_workers=4"], "env_workers=4 steps host envs, but env=ant runs on the mjx backend"),
+    (["env=ant", "env_workers=4"], "env_workers=4 spreads envs over processes, but env=ant runs on the mjx backend"),
+    (["kappa_critics=later"], "unknown kappa_critics 'later'; choose one of: updated, pre_update"),
+    (["profile=cleanrl"], "unknown profile 'cleanrl'; choose one of: brax"),
+    (["truncation=drop"], "unknown truncation 'drop'; choose one of: bootstrap, mask"),
     (["env=Hopper-v5", "eval_workers=-1"], "eval_workers must be >= 0, got -1"),
     (["batch_size=abc"], "bad value for batch_size"),
     (["oops"], "expected key=value"),
@@ -188,9 +192,8 @@ def replay_copies(compiled_text: str, rows: int) -> list[str]:
 def test_no_program_copies_the_replay():
     # A replay copied on every call makes a 1M-row buffer ~10x slower (seen: one seed without
     # vmap, the host step's learning cond). The compiled programs must update it in place.
-    from dea_mjx.drivers import host_step
+    from dea_mjx.backends.host import host_step, make_host_train
     from dea_mjx.parallel import Spread
-    from dea_mjx.train import make_host_train
     from envs.types import EnvStep
 
     rows = 4096

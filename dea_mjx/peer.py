@@ -1,0 +1,256 @@
+"""The Brax SAC peer: its training runs in our run format, and its one update, from its own parts.
+
+``python -m dea_mjx.peer --env cheetah-run --seeds 5 --out runs/study/cheetah-run/brax-sac``
+
+Trains ``brax.training.agents.sac`` (always 2 critics) with MuJoCo Playground's DMC SAC preset
+(``brax_sac_config``: 128 envs, batch 512, 8 updates per vector step, lr 1e-3, LayerNorm critic,
+obs normalisation) on a Playground task, and with our massive preset's settings on a Brax env
+(``like_ours``), unless overridden (``--set key=value``), one seed after another (Brax does not
+vmap seeds), and writes ``seed_<i>/config.yaml`` + ``seed_<i>/metrics.jsonl`` (+ ``summary.json``
+once the seed is finished: a rerun skips finished seeds) with ``env_steps``, ``eval/return`` and
+``time/elapsed`` (wall seconds since the seed's start, compilation included).
+
+The peer is measured as we measure ourselves: ``eval/return`` is Brax's own evaluator run on
+the **deterministic** policy over ``--eval-episodes`` episodes (10, as our study cells), and the
+final row adds ``eval/return_our_episodes``, the final policy on exactly the episodes (the
+reset keys) our evaluation of that seed uses. ``--stochastic-eval N`` adds, apart, Brax's
+default measure: the stochastic policy on N envs (``eval/return_stochastic``, final row only).
+
+``brax_update`` rebuilds Brax SAC's gradient update (``train.py``'s ``sgd_step``) from Brax's
+own loss functions and update helpers, so a test can hold one update of ours against it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import time
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+
+def shim_brax_replication() -> None:
+    """brax 0.14.2's SAC calls ``jax.device_put_replicated``, which current jax removed: stand in
+    a stack-and-``device_put`` (one copy per device, leading device axis, as before)."""
+    if getattr(jax, "_dea_mjx_shim", False):
+        return
+
+    def device_put_replicated(tree, devices):
+        stacked = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * len(devices)), tree)
+        return jax.device_put(stacked, devices[0]) if len(devices) == 1 else jax.device_put(stacked)
+
+    jax.device_put_replicated = device_put_replicated
+    jax._dea_mjx_shim = True
+
+
+def preset(task) -> dict:
+    """Playground's tuned Brax SAC config for a Playground task (its DMC preset); for a Brax
+    env, the settings of our massive preset (``like_ours``), as plain kwargs."""
+    if task.playground_name is None:
+        return like_ours(task)
+    from mujoco_playground.config import dm_control_suite_params
+
+    cfg = dm_control_suite_params.brax_sac_config(task.playground_name).to_dict()
+    cfg.pop("num_resets_per_eval", None)  # a PPO-era key brax's SAC train() does not take
+    return cfg
+
+
+def like_ours(task) -> dict:
+    """Brax SAC set as ``regime=massive`` sets ours (configs/regime/massive.yaml): 1024 envs,
+    8 updates per vector step, batch 512, Adam 3e-4, γ 0.99, τ 0.005, obs normalisation,
+    LayerNorm critic, 8192 warm-up steps, 1M-row replay."""
+    return {"num_timesteps": 5_000_000, "num_envs": 1024, "grad_updates_per_step": 8,
+            "batch_size": 512, "learning_rate": 3e-4, "discounting": 0.99, "tau": 0.005,
+            "normalize_observations": True, "network_factory": {"q_network_layer_norm": True},
+            "min_replay_size": 8192, "max_replay_size": 1_000_000, "num_evals": 6,
+            "episode_length": task.episode_length, "action_repeat": task.action_repeat,
+            "reward_scaling": 1.0}
+
+
+def measured_as_ours(cfg: dict, eval_episodes: int) -> dict:
+    """The peer's evaluation set as ours is: the deterministic policy, ``eval_episodes``
+    episodes (Brax's defaults are the stochastic policy on 128 envs)."""
+    return cfg | {"deterministic_eval": True, "num_eval_envs": eval_episodes}
+
+
+def our_episodes_return(task, act, seed: int, index: int, episodes: int) -> float:
+    """Mean return of ``act(obs, t) -> action`` on the very episodes our evaluation number
+    ``index`` of seed ``seed`` plays (our eval env, the task's episode length, its reset key)."""
+    from dea_mjx.backends.mjx import episode_returns
+    from envs import MjxVecEnv
+
+    env = MjxVecEnv(task, episodes)
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), 10_000 + index)  # backends.common.eval_key
+    return float(jnp.mean(jax.jit(lambda k: episode_returns(env, act, k))(key)))
+
+
+def train_seed(task, cfg: dict, seed: int, out: Path, eval_index: int, stochastic_envs: int = 0) -> dict:
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as brax_sac
+    from mujoco_playground import wrapper
+
+    from envs.mjx import load_upstream
+
+    shim_brax_replication()
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"env": task.name, "algo": "brax-sac", "seeds": 1, "seed": seed, "backend": "mjx",
+              "ensemble_size": 2, "peer": "brax.training.agents.sac", **cfg}
+    (out / "config.yaml").write_text(json.dumps(config, indent=1) + "\n")  # JSON is YAML
+    kwargs = dict(cfg)
+    factory = functools.partial(sac_networks.make_sac_networks, **kwargs.pop("network_factory", {}))
+    start = time.perf_counter()
+    rows = []
+    with open(out / "metrics.jsonl", "w") as log:
+        def progress(step, metrics):
+            row = {"env_steps": int(step), "time/elapsed": time.perf_counter() - start}
+            if "eval/episode_reward" in metrics:
+                row["eval/return"] = float(metrics["eval/episode_reward"])
+            if "training/sps" in metrics:
+                row["time/sps"] = float(metrics["training/sps"])
+            rows.append(row)
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            print(f"brax-sac {task.name} seed {seed}: {row}", flush=True)
+
+        if task.playground_name is not None:  # Playground envs need Playground's Brax wrapper
+            kwargs["wrap_env_fn"] = wrapper.wrap_for_brax_training
+        make_policy, params, _ = brax_sac.train(environment=load_upstream(task), network_factory=factory,
+                                                progress_fn=progress, seed=seed, **kwargs)
+    wall = time.perf_counter() - start
+    greedy = make_policy(params, deterministic=True)
+    final = {"eval/return_our_episodes": our_episodes_return(
+        task, lambda obs, t: greedy(obs, jax.random.PRNGKey(0))[0], seed, eval_index, int(cfg["num_eval_envs"]))}
+    if stochastic_envs:
+        sample, noise = make_policy(params, deterministic=False), jax.random.PRNGKey(seed)
+        final["eval/return_stochastic"] = our_episodes_return(
+            task, lambda obs, t: sample(obs, jax.random.fold_in(noise, t))[0], seed, eval_index, stochastic_envs)
+    rows[-1] |= final  # the last progress row is the final evaluation
+    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    done = {"seed": seed, "wall_s": wall, **final}
+    (out / "summary.json").write_text(json.dumps(done) + "\n")
+    return done
+
+
+class BraxState(NamedTuple):
+    """The parts of Brax SAC's ``TrainingState`` one gradient update reads and writes."""
+
+    policy_params: Any
+    q_params: Any
+    target_q_params: Any
+    alpha_params: jax.Array  # log α
+    policy_optimizer_state: Any
+    q_optimizer_state: Any
+    alpha_optimizer_state: Any
+    normalizer_params: Any
+
+
+def brax_update(sac_network, action_size: int, learning_rate: float, discounting: float, tau: float,
+                reward_scaling: float = 1.0):
+    """``(init(policy_params, q_params, normalizer_params) -> BraxState, step(state, transitions,
+    keys) -> (state, losses))``: one update of Brax SAC, in ``sgd_step``'s order — the α step,
+    then the critic step with the α of before, the actor step on the critics of before, then
+    the targets — from ``brax.training.agents.sac.losses.make_losses`` and
+    ``brax.training.gradients.gradient_update_fn`` with the optimisers ``train()`` makes (Adam
+    at ``learning_rate``; α's at 3e-4, fixed there). ``keys``: (key_alpha, key_critic,
+    key_actor), the three keys ``sgd_step`` splits off."""
+    from brax.training import gradients
+    from brax.training.agents.sac import losses
+
+    alpha_loss, critic_loss, actor_loss = losses.make_losses(
+        sac_network=sac_network, reward_scaling=reward_scaling, discounting=discounting, action_size=action_size)
+    alpha_opt, policy_opt, q_opt = optax.adam(3e-4), optax.adam(learning_rate), optax.adam(learning_rate)
+    alpha_update = gradients.gradient_update_fn(alpha_loss, alpha_opt, pmap_axis_name=None)
+    critic_update = gradients.gradient_update_fn(critic_loss, q_opt, pmap_axis_name=None)
+    actor_update = gradients.gradient_update_fn(actor_loss, policy_opt, pmap_axis_name=None)
+
+    def init(policy_params, q_params, normalizer_params) -> BraxState:
+        log_alpha = jnp.asarray(0.0, jnp.float32)
+        return BraxState(policy_params, q_params, q_params, log_alpha, policy_opt.init(policy_params),
+                         q_opt.init(q_params), alpha_opt.init(log_alpha), normalizer_params)
+
+    def step(ts: BraxState, transitions, keys):
+        key_alpha, key_critic, key_actor = keys
+        a_loss, alpha_params, alpha_state = alpha_update(
+            ts.alpha_params, ts.policy_params, ts.normalizer_params, transitions, key_alpha,
+            optimizer_state=ts.alpha_optimizer_state)
+        alpha = jnp.exp(ts.alpha_params)
+        c_loss, q_params, q_state = critic_update(
+            ts.q_params, ts.policy_params, ts.normalizer_params, ts.target_q_params, alpha, transitions,
+            key_critic, optimizer_state=ts.q_optimizer_state)
+        p_loss, policy_params, policy_state = actor_update(
+            ts.policy_params, ts.normalizer_params, ts.q_params, alpha, transitions, key_actor,
+            optimizer_state=ts.policy_optimizer_state)
+        target = jax.tree.map(lambda x, y: x * (1 - tau) + y * tau, ts.target_q_params, q_params)
+        new = BraxState(policy_params, q_params, target, alpha_params, policy_state, q_state, alpha_state,
+                        ts.normalizer_params)
+        return new, {"critic_loss": c_loss, "actor_loss": p_loss, "alpha_loss": a_loss}
+
+    return init, step
+
+
+def brax_transitions(batch):
+    """Our ``Batch`` as Brax's ``Transition``: ``discount`` is 1 − done, where a time-limit row
+    is done too (Brax's episode wrapper ends the episode there) and carries ``truncation``."""
+    from brax.training.types import Transition
+
+    truncation = jnp.zeros_like(batch.reward) if batch.truncated is None else batch.truncated
+    done = jnp.maximum(batch.terminated, truncation)
+    return Transition(observation=batch.obs, action=batch.action, reward=batch.reward,
+                      discount=1.0 - done, next_observation=batch.next_obs,
+                      extras={"state_extras": {"truncation": truncation}, "policy_extras": {}})
+
+
+def main(argv=None) -> int:
+    from dea_mjx.run import quiet_upstream
+    from envs import get_task
+
+    quiet_upstream()  # as the training CLI does: upstream notices a user cannot act on
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--steps", type=int, default=0, help="env steps (0 = the preset's)")
+    parser.add_argument("--num-envs", type=int, default=0, help="parallel envs (0 = the preset's)")
+    parser.add_argument("--num-evals", type=int, default=0, help="eval points, one at step 0 (0 = the preset's)")
+    parser.add_argument("--min-replay", type=int, default=0, help="prefill size (0 = the preset's)")
+    parser.add_argument("--eval-episodes", type=int, default=10,
+                        help="deterministic evaluation episodes per eval point (ours: the study's 10)")
+    parser.add_argument("--stochastic-eval", type=int, default=0, metavar="N",
+                        help="also score the final stochastic policy on N envs, apart (Brax's default: 128)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="other brax SAC train() arguments (values read as JSON)")
+    args = parser.parse_args(argv)
+    task = get_task(args.env)
+    if "mjx" not in task.backends:
+        parser.error(f"--env {args.env!r} has no mjx implementation; Brax SAC needs one")
+    cfg = measured_as_ours(preset(task), args.eval_episodes)
+    for item in args.set:
+        name, _, value = item.partition("=")
+        try:
+            cfg[name] = json.loads(value)
+        except json.JSONDecodeError:
+            cfg[name] = value
+    for key, value in (("num_timesteps", args.steps), ("num_envs", args.num_envs),
+                       ("num_evals", args.num_evals), ("min_replay_size", args.min_replay)):
+        if value:
+            cfg[key] = value
+    cfg["max_replay_size"] = min(cfg["max_replay_size"], 1_000_000)  # as ours: 1M rows per seed
+    eval_index = max(int(cfg["num_evals"]) - 2, 0)  # our final evaluation's number (Brax adds one at step 0)
+    for i in range(args.seeds):
+        seed_dir = args.out / f"seed_{args.seed + i}"
+        if (seed_dir / "summary.json").exists():  # finished by an earlier, interrupted call
+            continue
+        done = train_seed(task, cfg, args.seed + i, seed_dir, eval_index, args.stochastic_eval)
+        print(f"done brax-sac {task.name} seed {done['seed']} in {done['wall_s']:.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

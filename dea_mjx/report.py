@@ -1,0 +1,335 @@
+"""Tables and plots from run outputs: ``python -m dea_mjx.report RUN_DIR... --out DIR``.
+
+For each task × algorithm (grouped from each run's config.yaml): final return, IQM across
+seeds with a percentile-bootstrap 95% interval, AULC (the area under the learning curve
+over env steps, normalised by its length: each evaluation stands for the steps since the one
+before, so an untrained step-0 point counts nothing and runs on other schedules compare), and
+average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max
+band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
+disagreement over training. ``--until STEPS`` reads every run only up to that many env steps,
+so runs of different lengths (a study cell cut short, named by its ``.partial`` folder, beside
+finished ones) compare at one budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+
+def read_run(run_dir: Path) -> dict:
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return {"dir": run_dir, "cfg": cfg, "rows": rows, "card": card_of(run_dir)}
+
+
+def until(run: dict, steps: int) -> dict:
+    """The run as it stood at ``steps`` env steps: its metric rows up to there, no later."""
+    return run | {"rows": [r for r in run["rows"] if r["env_steps"] <= steps]}
+
+
+def card_of(run_dir: Path) -> str | None:
+    """The card a run ran on: its study cell's ``cell.json`` (in the run's folder, or its parent
+    for the peer's seed folders), else the device its ``summary.json`` names; None when neither
+    says. A study's cells may run on different cards (or a CPU), and their wall seconds mean
+    nothing side by side without it."""
+    for path, key in ((run_dir / "cell.json", "card"), (run_dir.parent / "cell.json", "card"),
+                      (run_dir / "summary.json", "device_kind")):
+        if path.exists():
+            card = json.loads(path.read_text()).get(key)
+            if card:
+                return card.removeprefix("NVIDIA ")
+    return None
+
+
+# Config keys that make two runs of one env and algorithm different experiments: where they
+# differ, the runs are reported apart, labelled ``algo (key=value, ...)`` with the short names
+# of ``SHORT`` (the paper's symbols where it has one).
+VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
+                "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
+                "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "buffer_size")
+PEERS = ("brax-sac",)
+SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
+         "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
+         "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀",
+         "target_entropy": "H_target", "matmul_dtype": "matmul", "critic_lr": "lr", "buffer_size": "replay"}
+# What a null setting means, for labels (no "|": labels go into markdown tables).
+# A key missing from an older run's config.yaml is its default then.
+NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32"}
+
+
+def label_variants(runs: list[dict]) -> None:
+    """Sets ``run["label"]``: the algorithm, plus the variant keys that set apart runs of that
+    algorithm on one env (a peer is labelled by its name alone)."""
+    groups = defaultdict(list)
+    for run in runs:
+        if run["cfg"]["algo"] in PEERS:
+            run["label"] = run["cfg"]["algo"]
+        else:
+            groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+    for members in groups.values():
+        differ = [k for k in VARIANT_KEYS if len({shown(k, m["cfg"].get(k)) for m in members}) > 1]
+        for run in members:
+            extra = ", ".join(f"{SHORT.get(k, k)}={shown(k, run['cfg'].get(k))}" for k in differ)
+            run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
+
+
+def shown(key: str, value) -> str:
+    """A variant key's value as a label shows it (a null as what it means)."""
+    return NULL_MEANS.get(key, "None") if value is None else str(value)
+
+
+def per_seed(value, seeds: int) -> np.ndarray:
+    """A metric as [seeds] (scalars are one seed; nulls become NaN)."""
+    arr = np.asarray([np.nan if v is None else v for v in (value if isinstance(value, list) else [value])], float)
+    return arr if arr.size == seeds else np.full(seeds, np.nan)
+
+
+def series(run: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """(env_steps[T], values[T, seeds]) for rows that have ``key``."""
+    seeds = run["cfg"]["seeds"]
+    rows = [r for r in run["rows"] if key in r and r[key] is not None]
+    steps = np.asarray([r["env_steps"] for r in rows], float)
+    values = np.stack([per_seed(r[key], seeds) for r in rows]) if rows else np.zeros((0, seeds))
+    return steps, values
+
+
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50% (Agarwal et al., 2021)."""
+    x = np.sort(x[np.isfinite(x)])
+    if x.size == 0:
+        return float("nan")
+    lo, hi = int(np.floor(0.25 * x.size)), int(np.ceil(0.75 * x.size))
+    return float(x[lo:max(hi, lo + 1)].mean())
+
+
+def bootstrap_ci(x: np.ndarray, stat=iqm, reps: int = 2000, seed: int = 0) -> tuple[float, float]:
+    x = x[np.isfinite(x)]
+    if x.size < 2:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    stats = [stat(rng.choice(x, x.size, replace=True)) for _ in range(reps)]
+    return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+
+
+def aulc(steps: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Per seed, the mean eval return weighted by the env steps each evaluation stands for
+    (those since the evaluation before it). On an even schedule that is the plain mean; a
+    step-0 evaluation (Brax makes one, we do not) weighs nothing, and an end evaluated twice a
+    few steps apart (an eval cadence that does not divide the run) counts once, not twice.
+    A run evaluated only at step 0 falls back to that value."""
+    weights = np.diff(steps, prepend=0.0)
+    if weights.sum() <= 0:
+        weights = np.ones_like(steps)
+    weights = np.where(np.isfinite(values), weights[:, None], 0.0)
+    total = weights.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, np.nansum(values * weights, axis=0) / total, np.nan)
+
+
+def eval_times(run: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(wall seconds since the run's start, mean eval return over its seeds) per eval point."""
+    rows = [r for r in run["rows"] if r.get("eval/return") is not None and "time/elapsed" in r]
+    seeds = run["cfg"]["seeds"]
+    elapsed = np.asarray([np.nanmax(np.asarray(r["time/elapsed"], float)) for r in rows], float)
+    returns = np.asarray([np.nanmean(per_seed(r["eval/return"], seeds)) for r in rows], float)
+    return elapsed, returns
+
+
+def time_to_reach(run: dict, target: float) -> float:
+    """Wall seconds until the run's seed-mean eval return first reaches ``target`` (NaN: never)."""
+    elapsed, returns = eval_times(run)
+    hit = np.flatnonzero(returns >= target)
+    return float(elapsed[hit[0]]) if hit.size else float("nan")
+
+
+def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
+    if any("label" not in run for run in runs):
+        label_variants(runs)
+    groups = defaultdict(list)
+    for run in runs:
+        groups[(run["cfg"]["env"], run["label"])].append(run)
+    table = []
+    for (env, algo), members in sorted(groups.items()):
+        finals, aulcs = [], []
+        for run in members:
+            steps, values = series(run, "eval/return")
+            if len(steps) == 0:
+                continue
+            finals.extend(values[-1])
+            aulcs.extend(aulc(steps, values))
+        finals, aulcs = np.asarray(finals), np.asarray(aulcs)
+        lo, hi = bootstrap_ci(finals)
+        table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),
+                      "final": float(np.nanmean(finals)) if finals.size else float("nan"),
+                      "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
+                      "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
+                      "card": ", ".join(sorted({r["card"] for r in members if r.get("card")})) or "—",
+                      "wall_s": float(np.median([e[-1] for e in (eval_times(r)[0] for r in members)
+                                                 if e.size] or [np.nan]))})
+    for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
+        target = next((r["final"] for r in table if r["env"] == row["env"] and r["algo"] == peer), None)
+        members = groups[(row["env"], row["algo"])]
+        row["s_to_peer_final"] = (float(np.median([time_to_reach(r, target) for r in members]))
+                                  if target is not None else float("nan"))
+    return table
+
+
+def average_ranks(table: list[dict]) -> dict:
+    """Rank 1 = best per env and metric, averaged over envs (paper Table 3) — only among the
+    algorithms that ran on every env of the table (one study's runs); {} when fewer than two."""
+    envs = {r["env"] for r in table}
+    complete = [a for a in {r["algo"] for r in table}
+                if {r["env"] for r in table if r["algo"] == a} == envs]
+    if len(complete) < 2:
+        return {}
+    ranks = defaultdict(lambda: defaultdict(list))
+    for env in envs:
+        rows = [r for r in table if r["env"] == env and r["algo"] in complete]
+        for metric in ("final", "iqm", "aulc"):
+            order = sorted(rows, key=lambda r: -np.nan_to_num(r[metric], nan=-np.inf))
+            for rank, row in enumerate(order, 1):
+                ranks[row["algo"]][metric].append(rank)
+    return {algo: {m: float(np.mean(v)) for m, v in d.items()} for algo, d in ranks.items()}
+
+
+def number(x: float) -> str:
+    return "—" if not np.isfinite(x) else f"{x:,.0f}"
+
+
+def markdown(table: list[dict], ranks: dict) -> str:
+    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | card | wall s | s to peer final |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in table:
+        interval = "—" if r["seeds"] < 2 else f"[{number(r['iqm_lo'])}, {number(r['iqm_hi'])}]"
+        lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {number(r['final'])} | "
+                     f"{number(r['iqm'])} {interval} | {number(r['aulc'])} | {r['card']} | "
+                     f"{number(r['wall_s'])} | {number(r['s_to_peer_final'])} |")
+    if ranks:
+        lines += ["", "| algo | avg rank final | avg rank IQM | avg rank AULC |", "|---|---|---|---|"]
+        for algo, d in sorted(ranks.items()):
+            lines.append(f"| {algo} | {d['final']:.2f} | {d['iqm']:.2f} | {d['aulc']:.2f} |")
+    return "\n".join(lines)
+
+
+def plot(runs: list[dict], out: Path) -> list[Path]:
+    """One figure per env: eval return, κ̄ and κ per run and seed, atanh κ̄ + atanh κ (under
+    Adam both follow one sign signal with opposite signs, so the sum stays near its start),
+    and the ensemble disagreement. One colour per run in every panel and one legend for the
+    figure, below the panels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for env in sorted({r["cfg"]["env"] for r in runs}):
+        env_runs = [r for r in runs if r["cfg"]["env"] == env]
+        labels = sorted({r["label"] for r in env_runs})
+        colors = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4))
+        fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
+        for run in env_runs:
+            color = colors[run["label"]]
+            steps, values = series(run, "eval/return")
+            if len(steps):
+                axes[0].plot(steps, np.nanmean(values, axis=1), color=color)
+                axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
+            steps, values = series(run, "ensemble/disagreement")
+            if len(steps):
+                axes[3].plot(steps, np.nanmean(values, axis=1), color=color)
+            if run["cfg"]["algo"] == "dea":
+                _plot_kappa(axes[1], axes[2], run, color)
+        axes[0].set(title=f"{env}: eval return (seed mean, min-max band)", xlabel="env steps", ylabel="return")
+        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ",
+                    ylim=(-1, 1))
+        axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
+        axes[3].set(title="ensemble disagreement δ (seed mean)", xlabel="env steps",
+                    ylabel="mean |Q_i − Q_j|")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        seeds, run_count = defaultdict(int), defaultdict(int)  # a label's seeds over all its runs
+        for run in env_runs:
+            seeds[run["label"]] += run["cfg"]["seeds"]
+            run_count[run["label"]] += 1
+        handles = [plt.Line2D([], [], color=colors[k], lw=2) for k in labels]
+        names = [f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)}"
+                 f"{f' in {run_count[k]} runs' if run_count[k] > 1 else ''})" for k in labels]
+        fig.legend(handles, names, loc="outside lower center", ncol=min(len(labels), 3), frameon=False)
+        path = out / f"{env}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:
+    """κ̄ and κ per seed, and their atanh sum, in the run's colour."""
+    steps, bar = series(run, "kappa/bar")
+    steps_k, actor = series(run, "kappa/actor")
+    if not len(steps) or len(steps) != len(steps_k):
+        return
+    clip = lambda x: np.clip(x, -0.999999, 0.999999)
+    for s in range(bar.shape[1]):
+        ax_kappa.plot(steps, bar[:, s], "-", color=color, alpha=0.6)
+        ax_kappa.plot(steps, actor[:, s], "--", color=color, alpha=0.6)
+        ax_sum.plot(steps, np.arctanh(clip(bar[:, s])) + np.arctanh(clip(actor[:, s])), color=color, alpha=0.6)
+
+
+def unfinished_cell(run: Path, named: Path) -> Path | None:
+    """The unfinished study cell (``*.partial``) between the folder named on the command line
+    and a run folder under it, or None."""
+    for parent in [run, *run.parents]:
+        if parent == named:
+            return None
+        if parent.name.endswith(".partial"):
+            return parent
+    return None
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run directories (or parents of them)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--until", type=int, metavar="STEPS",
+                        help="read each run only up to this many env steps (compare at one budget)")
+    args = parser.parse_args(argv)
+    if args.until is not None and args.until <= 0:
+        parser.error(f"--until must be a positive number of env steps, got {args.until}")
+    found = {p.parent: d for d in args.runs for p in d.rglob("metrics.jsonl")}
+    # A study cell cut short lives in ``<cell>.partial/`` until it is redone; its seeds are
+    # never mixed with finished cells unless that folder itself is named.
+    cells = {run: unfinished_cell(run, d) for run, d in found.items()}
+    run_dirs = sorted(run for run, cell in cells.items() if cell is None)
+    for cell in sorted({c for c in cells.values() if c is not None}):
+        print(f"skipped unfinished cell {cell} (name the folder itself to report it)")
+    if not run_dirs:
+        parser.error(f"no finished run (metrics.jsonl) under {', '.join(map(str, args.runs))}")
+    runs = [read_run(d) for d in run_dirs]
+    if args.until is not None:
+        runs = [until(run, args.until) for run in runs]
+    label_variants(runs)
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = summarise(runs)
+    ranks = average_ranks(table)
+    text = markdown(table, ranks)
+    if args.until is not None:
+        text = f"Every run read up to {args.until:,} env steps (`--until`).\n\n" + text
+    (args.out / "summary.md").write_text(text + "\n")
+    with open(args.out / "summary.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table[0]) if table else ["env"])
+        writer.writeheader()
+        writer.writerows(table)
+    plots = plot(runs, args.out)
+    print(text)
+    print(f"wrote {args.out / 'summary.md'}, {args.out / 'summary.csv'} and {len(plots)} plot(s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
