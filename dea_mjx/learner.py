@@ -257,17 +257,17 @@ def policy_step(p: Parts, state: LearnerState, obs: jax.Array, critic_params, ke
         state.actor_params, state.actor_opt, p.all_mean)
     if p.cfg.alpha_sample == "own":
         log_prob = sample_action(p.actor, state.actor_params, obs, keys.alpha)[1]
-    log_alpha, alpha_opt, _, _ = gradient_step(
+    log_alpha, alpha_opt, al_loss, _ = gradient_step(
         p.tx["alpha"], lambda la: alpha_loss(la, jax.lax.stop_gradient(log_prob), p.entropy_target,
                                              p.cfg.alpha_loss),
         state.log_alpha, state.alpha_opt, p.all_mean)
     state = state.replace(actor_params=actor_params, actor_opt=actor_opt,
                           log_alpha=log_alpha, alpha_opt=alpha_opt)
-    return state, {"actor/loss": a_loss, "actor/entropy": -jnp.mean(log_prob)}
+    return state, {"actor/loss": a_loss, "actor/entropy": -jnp.mean(log_prob), "alpha/loss": al_loss}
 
 
 def skip_policy(state: LearnerState, obs, critic_params, keys):
-    return state, {"actor/loss": jnp.zeros(()), "actor/entropy": jnp.zeros(())}
+    return state, {"actor/loss": jnp.zeros(()), "actor/entropy": jnp.zeros(()), "alpha/loss": jnp.zeros(())}
 
 
 class Target(NamedTuple):

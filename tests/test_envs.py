@@ -1,6 +1,7 @@
 """The task suite: sizes, bit-for-bit host adapters, termination vs truncation, mjx in a scan."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -246,3 +247,20 @@ def test_under_a_seeds_vmap_the_reset_runs_only_when_an_env_finished():
     for a, b in zip(steps_named, steps_plain):
         for x, y in zip(a, b):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_autoreset_first_state_restarts_each_env_where_it_first_began():
+    """``autoreset=first_state`` (Brax's and Playground's training wrappers): a finished env
+    starts its next episode from its own first state again; ``fresh`` draws a new one."""
+    firsts = {}
+    for mode in ("first_state", "fresh"):
+        env = make_mjx("cartpole-balance", 2, episode_length=3, autoreset=mode)
+        state, obs = jax.jit(env.reset)(jax.random.PRNGKey(0))
+        step = jax.jit(env.step)
+        for _ in range(3):  # the third step ends the episode (time limit) and resets
+            state, out = step(state, jnp.zeros((2, env.action_size)))
+        assert bool(out.truncated.all())
+        firsts[mode] = (obs, out.obs)
+    first, again = firsts["first_state"]
+    np.testing.assert_array_equal(again, first)
+    assert not np.allclose(firsts["fresh"][1], firsts["fresh"][0])
