@@ -15,23 +15,24 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 def disagreement(q: jax.Array) -> jax.Array:
     """Ensemble disagreement δ({q_i}) = (1 / C(N, 2)) Σ_{i>j} |q_i − q_j| (paper, Sec. 5).
 
-    Computed in O(N log N) from the sorted values: with q_(0) ≤ … ≤ q_(N−1),
-    Σ_{i>j} |q_i − q_j| = Σ_k (2k − N + 1) q_(k). The result is exactly 0 (and finite)
-    when all members agree. ``q[N, ...] -> [...]``.
+    Summed over the member pairs directly: for the ensembles a critic has (N of 2 to a few
+    tens) the N² differences are one elementwise pass that fuses with its neighbours, where a
+    sort would be a kernel of its own (and a gather in the backward pass). The result is
+    exactly 0 (and finite) when all members agree; for N = 2 it is |q₁ − q₂| exactly.
+    ``q[N, ...] -> [...]``.
     """
     n = q.shape[0]
     if n < 2:
         raise ValueError(f"disagreement needs an ensemble of at least 2 members, got N={n}")
-    q_sorted = jnp.sort(q, axis=0)
-    weights = (2.0 * jnp.arange(n) - n + 1.0).astype(q.dtype)
-    weights = weights.reshape((n,) + (1,) * (q.ndim - 1))
-    pair_count = n * (n - 1) / 2.0
-    # Rounding can leave a tiny negative value where members agree; δ ≥ 0 by definition.
-    return jnp.maximum(jnp.sum(weights * q_sorted, axis=0) / pair_count, 0.0)
+    if n == 2:
+        return jnp.abs(q[1] - q[0])
+    i, j = np.triu_indices(n, k=1)  # every pair once, as static indices
+    return jnp.sum(jnp.abs(q[j] - q[i]), axis=0) / (n * (n - 1) / 2.0)
 
 
 def dea(q: jax.Array, kappa: jax.Array) -> jax.Array:

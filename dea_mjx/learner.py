@@ -159,7 +159,7 @@ def make_learner(cfg, obs_size: int, action_size: int, axis_name: str | None = N
     actor, critic = networks(cfg, action_size)
     parts = Parts(
         cfg=cfg, actor=actor, critic=critic, rule=RULES[cfg.algo],
-        tx={"actor": optax.adam(cfg.actor_lr), "critic": optax.adam(cfg.critic_lr),
+        tx={"actor": optax.flatten(optax.adam(cfg.actor_lr)), "critic": optax.flatten(optax.adam(cfg.critic_lr)),
             "alpha": optax.adam(cfg.alpha_lr)},
         entropy_target=entropy_target(cfg, action_size),
         all_mean=(lambda tree: tree) if axis_name is None else (lambda tree: jax.lax.pmean(tree, axis_name)))

@@ -123,17 +123,25 @@ def make_core(cfg, obs_size: int, action_size: int, axis_name: str | None = None
                              next_obs=normalize(state.obs_stats, rows.next_obs))
         batches = jax.tree.map(lambda x: x.reshape((updates, batch_size) + x.shape[1:]), rows)
 
-        def one_update(learner_state, inputs):
-            if not replay.uses_td:  # the TD errors are not even collected
-                learner_state, metrics = learner.update(learner_state, *inputs)
-                return learner_state, (metrics, None)
-            learner_state, metrics, td = learner.update_td(learner_state, *inputs)
-            return learner_state, (metrics, td)
+        # The metrics are summed in the loop's carry rather than stacked per update and
+        # averaged after it: the same means without writing U rows of every metric.
+        def one_update(carry, inputs):
+            learner_state, sums = carry
+            if replay.uses_td:
+                learner_state, metrics, td = learner.update_td(learner_state, *inputs)
+            else:  # the TD errors are not even collected
+                (learner_state, metrics), td = learner.update(learner_state, *inputs), None
+            return (learner_state, jax.tree.map(jnp.add, sums, metrics)), td
 
-        learner_state, (metrics, td) = jax.lax.scan(
-            one_update, state.learner, (batches, jax.random.split(k_update, updates)))
-        metrics = jax.tree.map(jnp.mean, metrics)
-        replay_state = replay.observe(state.replay, picked, td.reshape(-1)) if replay.uses_td else state.replay
+        keys = jax.random.split(k_update, updates)
+        shapes = jax.eval_shape(lambda s, xs: learner.update(s, *xs)[1], state.learner,
+                                jax.tree.map(lambda x: x[0], (batches, keys)))
+        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+        (learner_state, sums), td = jax.lax.scan(one_update, (state.learner, zeros), (batches, keys))
+        metrics = jax.tree.map(lambda x: x / updates, sums)
+        replay_state = state.replay
+        if replay.uses_td:
+            replay_state = replay.observe(state.replay, picked, td.reshape(-1))
         return state.replace(learner=learner_state, replay=replay_state), metrics
 
     shapes = {}  # learn's metric shapes depend on the config alone: trace them once

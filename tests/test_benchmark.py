@@ -180,3 +180,17 @@ def test_the_offline_runner_runs_commands_in_turn_inside_its_budget(tmp_path):
     assert "command 2 exit status 3" in done.stdout
     assert "command 3 not started" in done.stdout and not (out / "late").exists()
     assert (out / "log_2.txt").exists() and (out / "jax_cache.tgz").exists()
+
+
+def test_kernels_per_update_ours_no_more_than_brax_sacs_and_dea_near_sac():
+    """The kernel budget, counted in the compiled update programs (the count, not the time, so
+    a CPU judges it): our SAC rule launches no more per update than Brax SAC's own update, and
+    DEA with ten critics (the κ̄, κ steps and their two critic passes included) at most a third
+    more than the SAC rule with two."""
+    from dea_mjx.bench.counts import update_launch_rows
+
+    rows = {r["shape"]: r["per_update"] for r in update_launch_rows(hidden=(32, 32))}
+    sac, dea, brax = rows["massive sac N=2"], rows["massive dea N=10"], rows["massive brax-sac N=2"]
+    assert 0 < sac <= brax, rows
+    assert dea <= 4 / 3 * sac, rows
+    assert 0 < rows["faithful dea N=10"] < dea, rows  # no LayerNorm, no normalisation

@@ -306,9 +306,15 @@ def bench_loop(env_name: str, seeds: int, quick: bool, workers: int = 0, setting
 
 
 def markdown(results: list[dict]) -> str:
+    counted = [r for r in results if r["kind"] == "launches"]
+    results = [r for r in results if r["kind"] != "launches"]
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
              "| updates/s total | compile s | peak MiB |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    if counted:
+        lines = ["| side | update | platform | batch | U | kernels per update |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['side']} | {r['shape']} | {r['platform']} | {r['batch_size']} | {r['updates_per_step']} "
+                  f"| {r['per_update']} |" for r in counted] + ([""] + lines if results else [])
     for r in results:
         peak = r.get("peak_device_bytes")
         ups = r.get("updates_per_s", r.get("updates_per_s_per_seed"))

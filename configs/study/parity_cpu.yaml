@@ -1,0 +1,14 @@
+# Peer parity, sized for a 2-core CPU: Brax's hopper (MJX), 16 envs, the massive learner
+# otherwise (N = 2, LayerNorm critic, obs normalisation, Adam 3e-4, 8192 warm-up steps, 1M-row
+# replay) at U = 2 and batch 256 (replay ratio 32, Playground's cheetah-run preset's), 5 seeds,
+# 200k env steps. Our SAC rule with profile=brax beside Brax SAC (the same settings through
+# dea_mjx.peer's like_ours), and beside our SAC rule with our own switches.
+# cost_s: whole-cell seconds on a 2-core CPU.
+name: parity_cpu
+cells:
+  - {task: hopper, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 200000, cost_s: 1100,
+     extra: [ensemble_size=2, profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256]}
+  - {task: hopper, algo: brax-sac, seeds: 5, steps: 200000, cost_s: 1500,
+     extra: {num_envs: 16, grad_updates_per_step: 2, batch_size: 256}}
+  - {task: hopper, algo: sac, regime: massive, seeds: 5, steps: 200000, cost_s: 1100,
+     extra: [ensemble_size=2, parallel_envs=16, updates_per_step=2, batch_size=256]}

@@ -1,0 +1,93 @@
+"""Kernels per update, ours and Brax SAC's, counted with one counter in the compiled programs.
+
+Each side's program is ``lax.scan`` over U of its own update on minibatches of the massive
+preset's shape (ant's sizes: 27 observations, 8 actions; batch 512; U = 8), compiled for the
+default backend; ``kernels.launches`` counts what the scan's body launches (one update).
+Counting needs no timing, so a CPU answers "did this change add launches?" (its count is
+XLA:CPU's, a GPU's is XLA:GPU's: compare counts within one backend).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from dea_mjx.bench.kernels import launches
+
+OBS, ACT = 27, 8  # ant's
+# name -> (settings of ours, batch, U). The critics batched as on an accelerator (``auto``
+# loops them on a CPU with LayerNorm, N matmul chains instead of one batched one).
+SHAPES = {
+    "massive sac N=2": (["regime=massive", "algo=sac", "ensemble_size=2", "critic_members=vmap"], 512, 8),
+    "massive dea N=10": (["regime=massive", "algo=dea", "ensemble_size=10", "critic_members=vmap"], 512, 8),
+    "faithful dea N=10": (["regime=sample_efficient", "algo=dea", "ensemble_size=10", "critic_members=vmap"], 256, 20),
+}
+
+
+def batches(batch: int, updates: int, obs: int = OBS, act: int = ACT):
+    """Stand-in minibatches [U, B, ...] (their values do not change what is launched)."""
+    from dea_mjx.learner import Batch
+
+    k = jax.random.split(jax.random.PRNGKey(0), 5)
+    shape = (updates, batch)
+    return Batch(obs=jax.random.normal(k[0], shape + (obs,)), action=jnp.tanh(jax.random.normal(k[1], shape + (act,))),
+                 reward=jax.random.normal(k[2], shape), next_obs=jax.random.normal(k[3], shape + (obs,)),
+                 terminated=jnp.zeros(shape), truncated=jnp.zeros(shape))
+
+
+def ours_program(settings: list[str], batch: int, updates: int) -> str:
+    """The optimised HLO of our learning block as a chunk runs it (``dea_mjx.train``: U·B rows
+    drawn from the replay, then the scan of U updates), on a small replay."""
+    from dea_mjx.config import load_config
+    from dea_mjx.train import make_core
+
+    cfg = load_config(["env=ant", "backend=mjx", *settings, f"batch_size={batch}", f"updates_per_step={updates}",
+                       f"buffer_size={4 * batch * updates}"])
+    core = make_core(cfg, OBS, ACT)
+    state = core.init_state(jax.random.PRNGKey(0), None, jnp.zeros((1, OBS)))
+    state = state.replace(replay=state.replay.replace(size=jnp.int32(cfg.buffer_size)))
+    return jax.jit(lambda s, k: core.learn(s, k)).lower(state, jax.random.PRNGKey(1)).compile().as_text()
+
+
+def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tuple[int, ...] = (256, 256)) -> str:
+    """The optimised HLO of U of Brax SAC's updates in a scan (``dea_mjx.peer.brax_update``:
+    Brax's own losses and update functions), obs normalisation on as in our massive preset."""
+    from brax.training.acme import running_statistics
+    from brax.training.agents.sac import networks as sac_networks
+
+    from dea_mjx.peer import brax_transitions, brax_update
+
+    network = sac_networks.make_sac_networks(OBS, ACT, preprocess_observations_fn=running_statistics.normalize,
+                                             hidden_layer_sizes=hidden, q_network_layer_norm=layer_norm)
+    init, step = brax_update(network, ACT, learning_rate=3e-4, discounting=0.99, tau=0.005)
+    stats = running_statistics.init_state(jax.ShapeDtypeStruct((OBS,), jnp.float32))
+    k_policy, k_q = jax.random.split(jax.random.PRNGKey(0))
+    state = init(network.policy_network.init(k_policy), network.q_network.init(k_q), stats)
+
+    def run(state, data, key):
+        def body(s, xs):
+            rows, k = xs
+            k_alpha, k_critic, k_actor = jax.random.split(k, 3)
+            return step(s, brax_transitions(rows), (k_alpha, k_critic, k_actor))
+        return jax.lax.scan(body, state, (data, jax.random.split(key, updates)))
+
+    return jax.jit(run).lower(state, batches(batch, updates), jax.random.PRNGKey(1)).compile().as_text()
+
+
+def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256)) -> list[dict]:
+    """Per update: the launches of ours at each of ``SHAPES`` and of Brax SAC at the massive
+    preset's shape, with the count by opcode; ``sets`` are extra settings for ours. The count
+    does not depend on the widths (``hidden``), only the time does."""
+    platform = jax.default_backend()
+    rows = []
+    widths = f"hidden_sizes=[{','.join(map(str, hidden))}]"
+    for name, (settings, batch, updates) in SHAPES.items():
+        counted = launches(ours_program([*settings, widths, *sets], batch, updates))
+        rows.append({"kind": "launches", "side": "ours", "shape": name, "platform": platform,
+                     "batch_size": batch, "updates_per_step": updates, "settings": [*settings, *sets],
+                     "per_update": counted["largest_loop_body"], "by_opcode": counted["largest_loop_body_by_opcode"]})
+    counted = launches(brax_program(512, 8, hidden=hidden))
+    rows.append({"kind": "launches", "side": "brax", "shape": "massive brax-sac N=2", "platform": platform,
+                 "batch_size": 512, "updates_per_step": 8, "per_update": counted["largest_loop_body"],
+                 "by_opcode": counted["largest_loop_body_by_opcode"]})
+    return rows
