@@ -10,6 +10,8 @@ import os
 import platform
 from pathlib import Path
 
+POLICY_FILE = "policy.msgpack"  # a finished run's policy: every seed's actor and observation statistics
+
 
 def write_atomic(path, data: bytes | str) -> None:
     """Writes ``data`` to ``path`` through ``<path>.tmp`` and a rename: a run stopped mid-write

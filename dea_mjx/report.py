@@ -233,7 +233,14 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         env_runs = [r for r in runs if r["cfg"]["env"] == env]
         labels = sorted({r["label"] for r in env_runs})
         colors = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4))
-        fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
+        videos = [v for v in (policy_video(r["dir"]) for r in env_runs) if v is not None][:1]
+        if videos:  # a row of frames of the first run's played-back policy under the curves
+            fig = plt.figure(figsize=(20, 9.4), layout="constrained")
+            top, bottom = fig.subfigures(2, 1, height_ratios=[5.4, 4.0])
+            axes = top.subplots(1, 4)
+            show_frames(bottom, videos[0])
+        else:
+            fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
         for run in env_runs:
             color = colors[run["label"]]
             steps, values = series(run, "eval/return")
@@ -266,6 +273,27 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     return written
+
+
+def policy_video(run_dir: Path) -> Path | None:
+    """The video ``python -m dea_mjx.play`` wrote of the run's policy, if there is one."""
+    for name in ("play.gif", "play.mp4"):
+        if (run_dir / name).is_file():
+            return run_dir / name
+    return None
+
+
+def show_frames(fig, video: Path, count: int = 5) -> None:
+    """``count`` frames spread over ``video``'s length, side by side, captioned."""
+    import imageio.v2 as imageio
+
+    frames = [f for f in imageio.mimread(video, memtest=False)]
+    picks = np.linspace(0, len(frames) - 1, count).round().astype(int)
+    for ax, i in zip(fig.subplots(1, count), picks):
+        ax.imshow(frames[i])
+        ax.set_axis_off()
+        ax.set_title(f"frame {i + 1} of {len(frames)}", fontsize=9)
+    fig.suptitle(f"the final policy, played back ({video.parent.name}/{video.name})", fontsize=11)
 
 
 def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:

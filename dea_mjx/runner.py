@@ -20,7 +20,7 @@ from omegaconf import OmegaConf
 from dea_mjx import backends, parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
 from dea_mjx.config import Config, ConfigError
-from dea_mjx.io import host_description, write_atomic, write_json
+from dea_mjx.io import POLICY_FILE, host_description, write_atomic, write_json
 from dea_mjx.learner import critic_loop
 from dea_mjx.logger import MetricsLogger, truncate_metrics
 from dea_mjx.programs import Programs, cache_label, enable_cache, fingerprint
@@ -72,6 +72,16 @@ def save_params(out: Path, learner_state) -> None:
     from flax import serialization
 
     write_atomic(out / "params.msgpack", serialization.to_bytes(jax.device_get(learner_state)))
+
+
+def save_policy(out: Path, state) -> None:
+    """Every seed's actor parameters and observation statistics (leading seed axis), for
+    ``dea_mjx.load_policy``."""
+    from flax import serialization
+
+    data = {"format": 1, "actor_params": jax.device_get(state.learner.actor_params),
+            "obs_stats": jax.device_get(state.obs_stats)}
+    write_atomic(out / POLICY_FILE, serialization.msgpack_serialize(serialization.to_state_dict(data)))
 
 
 def log_points(cfg: Config, start: int) -> list[int]:
@@ -165,6 +175,7 @@ def train(cfg: Config) -> dict:
         if driver is not None:
             driver.close()
     save_params(out, driver.learner())
+    save_policy(out, driver.run_state())
     stats = jax.devices()[0].memory_stats() or {}
     summary |= {"out_dir": str(out), "backend": backend.name, "device": jax.devices()[0].device_kind,
                 "host": host_description(),

@@ -44,14 +44,20 @@ class RunState(NamedTuple):
 
 
 def open_state(run_dir, compile_programs=None) -> RunState:
-    """The run's driver (built as the run built it, on one device) and its checkpoints."""
+    """The run's driver (built as the run built it, on one device) and its checkpoints. Its
+    programs come through the compilation cache the run used, where it still holds them: a
+    hit skips tracing the env step and the learner again."""
     from dea_mjx import parallel
     from dea_mjx.checkpoint import Checkpointer
-    from dea_mjx.programs import Programs
+    from dea_mjx.programs import Programs, enable_cache, fingerprint
     from dea_mjx.runner import device_change
 
     run_dir = Path(run_dir)
     cfg, backend = open_run(run_dir)
+    if compile_programs is None:
+        cache = enable_cache(str(saved_config(str(run_dir)).get("compile_cache") or "on"))
+        compile_programs = Programs(lowered=cache / "lowered" if cache else None,
+                                    fingerprint=fingerprint(cfg) if cache else None)
     spread = parallel.Spread(cfg, 1)
     change = device_change(run_dir, spread)
     if change:
@@ -61,4 +67,4 @@ def open_state(run_dir, compile_programs=None) -> RunState:
     if not steps:
         ckpt.close()
         raise RunError(f"{run_dir} has no checkpoint (a run saves one at its end)")
-    return RunState(cfg, backend.driver_class()(cfg, spread, compile_programs or Programs()), ckpt, steps)
+    return RunState(cfg, backend.driver_class()(cfg, spread, compile_programs), ckpt, steps)

@@ -40,8 +40,10 @@ class GymnasiumEnv:
         self.high = self.env.action_space.high.astype(np.float64)
         self.seed = seed
 
-    def reset(self, first: bool) -> np.ndarray:
-        obs, _ = self.env.reset(seed=self.seed if first else None)
+    def reset(self, first: bool, seed: int | None = None) -> np.ndarray:
+        """A new episode: from ``seed`` when given, else the env's own seed on its first
+        reset and its running RNG after."""
+        obs, _ = self.env.reset(seed=seed if seed is not None else (self.seed if first else None))
         return obs
 
     def step(self, action: np.ndarray):
@@ -83,8 +85,11 @@ class DmControlEnv:
         self.episode_length = episode_length
         self.t = 0
 
-    def reset(self, first: bool) -> np.ndarray:
+    def reset(self, first: bool, seed: int | None = None) -> np.ndarray:
+        """A new episode: the task's RNG reseeded with ``seed`` when given, else running on."""
         self.t = 0
+        if seed is not None:
+            self.env.task.random.seed(seed)
         return flatten_observation(self.env.reset().observation)
 
     def step(self, action: np.ndarray):
@@ -120,9 +125,10 @@ class HostVecEnv:
         self._obs = np.zeros((self.num_envs, self.obs_size), np.float32)
         self._t = np.zeros(self.num_envs, np.int64)
 
-    def reset(self) -> np.ndarray:
+    def reset(self, seeds=None) -> np.ndarray:
+        """Every env's new episode; ``seeds`` (one per env) fix each one's initial state."""
         for i, env in enumerate(self.envs):
-            self._obs[i] = env.reset(first=True)
+            self._obs[i] = env.reset(first=True, seed=None if seeds is None else int(seeds[i]))
         self._t[:] = 0
         return self._obs.copy()
 

@@ -175,8 +175,9 @@ class WorkerVecEnv:
             raise
         return self._gather()
 
-    def reset(self) -> np.ndarray:
-        return np.concatenate(self._each("reset"))
+    def reset(self, seeds=None) -> np.ndarray:
+        parts = None if seeds is None else [np.asarray(seeds)[rows].tolist() for rows in self.slices]
+        return np.concatenate(self._each("reset", parts))
 
     def step(self, action: np.ndarray) -> EnvStep:
         self._shared["action"][:] = action

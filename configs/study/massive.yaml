@@ -26,17 +26,22 @@ cells:
      extra: [parallel_envs=128, ensemble_size=2]}
   - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
      extra: [parallel_envs=128]}
-  # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3).
-  # Its seeds run one after another (~170 s per 1M steps on an H100, compilation included)
-  # and each finished seed is kept, so the cell may take several calls.
+  # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3),
+  # scored as ours are: the deterministic policy on 10 episodes per seed (dea_mjx.peer; the
+  # cut attempt scored Brax's default way, the stochastic policy on 128 envs, is kept apart as
+  # brax-sac-stochastic.partial). Its seeds run one after another (~170 s per 1M steps on an
+  # H100, compilation included) and each finished seed is kept, so the cell may take several calls.
   - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
-  # The peer's learner settings that differ from our massive preset's, in ours: Playground's
-  # learning rate (1e-3 for actor, critics and α), Brax SAC's target entropy (−|A|/2 = −3) and
-  # a replay that holds the whole run (2M rows). If these close the gap to the peer's 739-779,
-  # the gap is settings, not the code.
-  - {task: cheetah-run, algo: sac, name: sac-peer-settings, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 180, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001,
-                          alpha_lr=0.001, target_entropy=-3, buffer_size=2000000]}
-  - {task: cheetah-run, algo: dea, name: dea-peer-settings, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 290, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, alpha_lr=0.001,
-                          target_entropy=-3, buffer_size=2000000]}
+  # Our SAC rule with profile=brax (every switch where our learner and Brax's differ set to
+  # Brax's: tests/test_peer.py) at the peer's settings: on ant our massive preset's, which the
+  # peer's ant cell uses too; on cheetah-run Playground's preset (lr 1e-3 for actor and critics,
+  # Brax's fixed 3e-4 for alpha, a 1M-row replay). Level with the peer, or the gap is named.
+  - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
+     extra: [ensemble_size=2, profile=brax]}
+  - {task: cheetah-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 180, extra: [parallel_envs=128, ensemble_size=2, profile=brax, actor_lr=0.001, critic_lr=0.001]}
+  # DEA (N = 10) with the same profile: the aggregation rule the only difference from the row above.
+  - {task: ant, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
+     extra: [profile=brax]}
+  - {task: cheetah-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 290, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001]}

@@ -68,24 +68,36 @@ def host_step(spread: parallel.Spread, trainer: HostTrain):
     return spread.per_seed(trainer.step, seeded=5, shared=1, squeeze=False)
 
 
-def host_evaluate(env, greedy, state, seeds: int) -> np.ndarray:
+def host_evaluate(env, greedy, state, seeds: int, episode_seeds=None) -> np.ndarray:
     """One episode per eval env with the action tanh(mean); returns the mean return per seed.
 
     ``env`` holds ``seeds × episodes`` host envs (seed-major); ``greedy(state, obs[S, k, obs])``
-    is the jitted, seed-vmapped deterministic policy.
+    is the jitted, seed-vmapped deterministic policy; ``episode_seeds`` fix each episode's
+    initial state (``episode_seeds``: the evaluation's own, so that it can be played again).
     """
+    return episode_returns(env, greedy, state, seeds, episode_seeds).reshape(seeds, -1).mean(axis=1)
+
+
+def episode_returns(env, greedy, state, seeds: int, episode_seeds=None, on_step=None) -> np.ndarray:
+    """Each eval env's return [seeds × episodes] of one episode (see ``host_evaluate``);
+    ``on_step(env, alive)``, if given, is called after the reset and after every step with
+    which episodes still run (a finished env has already restarted: its state is a new one)."""
     per_seed = env.num_envs // seeds
-    obs = env.reset()
+    obs = env.reset(episode_seeds)
     total = np.zeros(env.num_envs)
     alive = np.ones(env.num_envs, bool)
+    if on_step is not None:
+        on_step(env, alive)
     for _ in range(env.episode_length):
         action = np.asarray(greedy(state, obs.reshape(seeds, per_seed, -1)))
         step = env.step(action.reshape(env.num_envs, -1))
         total, alive = eval_tally(total, alive, step)
+        if on_step is not None:
+            on_step(env, alive)
         if not alive.any():
             break
         obs = step.obs
-    return total.reshape(seeds, per_seed).mean(axis=1)
+    return total
 
 
 class HostDriver:
@@ -176,7 +188,7 @@ class HostDriver:
         return {phase: per_step(*split) for phase, split in self.seconds.items()}
 
     def evaluate(self, index: int) -> np.ndarray:
-        return host_evaluate(self.eval_env, self._greedy, self.state, self.S)
+        return host_evaluate(self.eval_env, self._greedy, self.state, self.S, episode_seeds(self.cfg, index))
 
     def save(self, ckpt, step: int, meta: dict) -> None:
         host = {"env": self.env.get_state(), "obs": self.obs, "action": self.action,
@@ -209,3 +221,10 @@ def eval_seeds(cfg) -> list[int]:
     """The seeds of the evaluation envs, seed-major: env j of seed i, disjoint from every
     training env's."""
     return [10**6 + (cfg.seed + i) * 1000 + j for i in range(cfg.seeds) for j in range(cfg.eval_episodes)]
+
+
+def episode_seeds(cfg, index: int) -> list[int]:
+    """The initial-state seeds of evaluation number ``index``'s episodes (one per eval env):
+    each evaluation its own, fixed, so that it can be played again (``dea_mjx.play``). The
+    first evaluation's are the eval envs' own seeds."""
+    return [s + 10**7 * index for s in eval_seeds(cfg)]
