@@ -110,15 +110,23 @@ class HostDriver:
         learning = cfg.vector_steps - cfg.warmup_vector_steps + (cfg.warmup_vector_steps > 0)
         return max(0, learning) * cfg.updates_per_step
 
+    @staticmethod
+    def make_env(task, seeds: list[int], workers: int, **lengths):
+        """The vector env of ``seeds`` (one env each): CPU MuJoCo, in this process or in
+        ``workers`` processes. A backend whose envs are other Python objects overrides this."""
+        from envs import host_vec_env
+
+        return host_vec_env(task, seeds, workers=workers, **lengths)
+
     def __init__(self, cfg, spread: parallel.Spread, programs: Programs):
-        from envs import get_task, host_vec_env
+        from envs import get_task
 
         task = get_task(cfg.env)
         S, E = cfg.seeds, cfg.parallel_envs
         # Env j of seed i: a seed of its own, disjoint from every eval env's.
-        self.env = host_vec_env(task, [(cfg.seed + i) * 1000 + j for i in range(S) for j in range(E)],
-                                workers=cfg.env_workers, **task_lengths(cfg))
-        self.eval_env = host_vec_env(task, eval_seeds(cfg), workers=cfg.eval_workers, **task_lengths(cfg))
+        self.env = self.make_env(task, [(cfg.seed + i) * 1000 + j for i in range(S) for j in range(E)],
+                                 cfg.env_workers, **task_lengths(cfg))
+        self.eval_env = self.make_env(task, eval_seeds(cfg), cfg.eval_workers, **task_lengths(cfg))
         trainer = make_host_train(cfg, task.obs_size, task.action_size, E)
         self.cfg, self.S, self.E = cfg, S, E
         keys = spread.place_seeds(seed_keys(cfg))
