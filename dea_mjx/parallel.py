@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from pathlib import Path
 from typing import Any, Callable
 
 import jax
@@ -179,3 +180,23 @@ def _without_device_axis(fn: Callable, seeded: int) -> Callable:
         args = [jax.tree.map(lambda x: x[0], a) for a in args[:seeded]] + list(args[seeded:])
         return jax.tree.map(lambda x: x[None], fn(*args))
     return body
+
+
+def device_change(out: Path, spread: "Spread") -> str | None:
+    """How ``spread``'s device layout differs from the run's in ``out`` ("devices: 2 -> 1"),
+    or None: a checkpoint's shapes follow the layout (data parallel changes them)."""
+    from omegaconf import OmegaConf
+
+    saved = (OmegaConf.to_container(OmegaConf.load(Path(out) / "config.yaml")) or {}).get("derived", {})
+    now = spread.describe()
+    for name in ("devices", "device_strategy"):
+        if name in saved and saved[name] != now[name]:
+            return f"{name}: {saved[name]} -> {now[name]}"
+    return None
+
+
+def check_devices(out: Path, spread: "Spread") -> None:
+    """A resume keeps the device layout."""
+    change = device_change(out, spread)
+    if change:
+        raise ConfigError(f"resume=true cannot change {change}; start a new out_dir instead")

@@ -9,6 +9,20 @@ a GIF (``RUN_DIR/play.gif`` unless ``--out``), or an MP4 where ``--out`` ends in
 ``imageio-ffmpeg`` is installed. The renderer is MuJoCo's EGL context (a GPU's, or Mesa's on a
 CPU), else OSMesa; where neither opens, the returns are still printed and one line says what
 is missing.
+
+The policy itself, as a function, is ``dea_mjx.load_policy`` (``dea_mjx/runs.py``):
+
+    from dea_mjx import load_policy
+    policy = load_policy("runs/my-run")                  # the final policy, seed 0
+    action = policy.act(obs)                              # deterministic: tanh(mean)
+    action = policy.act(obs, jax.random.PRNGKey(0))       # a sample of the stochastic policy
+
+``act`` normalises observations with the run's own running statistics (where it trained with
+``normalize_obs``) and is jittable (``jax.jit(policy.act)``). The final policy comes from the
+run's ``policy.msgpack`` (every seed's actor and observation statistics, written at its end);
+``checkpoint=STEP`` restores a kept checkpoint instead. A run of an older version without
+``policy.msgpack`` still loads where it did not normalise observations (its ``params.msgpack``
+holds the actor); anything else that cannot load is one line (``RunError``).
 """
 
 from __future__ import annotations
@@ -20,6 +34,8 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
+from dea_mjx.runs import RunError, load_policy
 
 GL_BACKENDS = ("egl", "osmesa")
 PROBE = "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8).close()"
@@ -58,7 +74,7 @@ def play_mjx(policy, index: int, episodes: int):
     import jax
     import jax.numpy as jnp
 
-    from dea_mjx.backends.common import eval_key
+    from dea_mjx.drivers.common import eval_key
     from dea_mjx.train import eval_tally
     from envs import MjxVecEnv
 
@@ -102,7 +118,7 @@ def play_host(policy, index: int, episodes: int):
     """(returns [episodes], qpos of episode 0 per step while it runs) on the host backend."""
     import numpy as np
 
-    from dea_mjx.backends.host import episode_returns, episode_seeds, eval_seeds
+    from dea_mjx.drivers.host import episode_returns, episode_seeds, eval_seeds
     from envs import host_vec_env
 
     cfg, i = policy.cfg, policy.seed_index
@@ -182,9 +198,7 @@ def main(argv=None) -> int:
     if args.episodes < 0:
         parser.error(f"--episodes must be 0 (the run's) or more, got {args.episodes}")
     gl = None if args.no_video else pick_renderer()  # before MuJoCo is imported (it binds its GL then)
-    from dea_mjx.policy import load_policy
-    from dea_mjx.run import quiet_upstream
-    from dea_mjx.runs import RunError
+    from envs import quiet_upstream
 
     quiet_upstream()
     try:

@@ -7,24 +7,11 @@ With no arguments it runs the embedded default: a short DEA run on ``cartpole-ba
 from __future__ import annotations
 
 import sys
-import warnings
 
 import numpy as np
 
 from dea_mjx.config import ConfigError, help_text, load_config
-
-# Upstream notices that tell a user of this CLI nothing they can act on.
-QUIET = (r"Brax System, piplines and environments are not actively being maintained",
-         r"JAXopt is no longer maintained", r"Accessing `\w+` directly from `Data` is deprecated")
-
-
-def quiet_upstream() -> None:
-    from envs import quiet_compiler_notices
-
-    for message in QUIET:
-        warnings.filterwarnings("ignore", message=message)
-    quiet_compiler_notices()
-
+from envs import quiet_upstream
 
 def describe_return(value) -> str:
     """The final evaluation as a number (mean over seeds, with the spread when several)."""

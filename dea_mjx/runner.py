@@ -95,24 +95,6 @@ def log_points(cfg: Config, start: int) -> list[int]:
     return sorted(p for p in points if start < p <= end)
 
 
-def device_change(out: Path, spread: parallel.Spread) -> str | None:
-    """How ``spread``'s device layout differs from the run's in ``out`` ("devices: 2 -> 1"),
-    or None: a checkpoint's shapes follow the layout (data parallel changes them)."""
-    saved = (OmegaConf.to_container(OmegaConf.load(out / "config.yaml")) or {}).get("derived", {})
-    now = spread.describe()
-    for name in ("devices", "device_strategy"):
-        if name in saved and saved[name] != now[name]:
-            return f"{name}: {saved[name]} -> {now[name]}"
-    return None
-
-
-def check_devices(out: Path, spread: parallel.Spread) -> None:
-    """A resume keeps the device layout."""
-    change = device_change(out, spread)
-    if change:
-        raise ConfigError(f"resume=true cannot change {change}; start a new out_dir instead")
-
-
 def header(cfg: Config, backend: backends.Backend, spread: parallel.Spread) -> list[str]:
     """What the run is, before the first compile; plus one-line warnings for odd scales."""
     updates = total_updates(cfg, backend)
@@ -143,7 +125,7 @@ def train(cfg: Config) -> dict:
     startup = {"device_ready_s": time.time() - started}  # the backend is up: preflight asked it
     out = make_out_dir(cfg)
     if cfg.resume:
-        check_devices(out, spread)
+        parallel.check_devices(out, spread)
     cache = enable_cache(cfg.compile_cache)
     ckpt = Checkpointer(out / "checkpoints", cfg.keep)
     meta = ckpt.meta(ckpt.latest()) if cfg.resume else None

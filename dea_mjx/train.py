@@ -2,7 +2,7 @@
 
 ``make_core(cfg, obs_size, action_size)`` gives the training state, the update block (U
 updates on replay samples), the acting policy and the deterministic one; the backends
-(``dea_mjx/backends/``) wrap it in their loops: mjx steps its envs inside one compiled chunk,
+(``dea_mjx/drivers/``) wrap it in their loops: mjx steps its envs inside one compiled chunk,
 host steps CPU MuJoCo envs in Python and calls a jitted step per env step.
 
 Every function here is for *one* seed; the caller wraps it in ``vmap`` over seeds, so

@@ -7,13 +7,14 @@
 """
 
 import logging
+import warnings
 
 from envs.mjx import MjxVecEnv
 from envs.types import EnvStep
 from envs.tasks import BACKENDS, TASKS, Task, TaskError, get_task, resolve_backend, table
 
 __all__ = ["BACKENDS", "TASKS", "EnvStep", "MjxVecEnv", "Task", "TaskError", "get_task",
-           "host_vec_env", "make_host", "make_mjx", "quiet_compiler_notices", "resolve_backend",
+           "host_vec_env", "make_host", "make_mjx", "quiet_compiler_notices", "quiet_upstream", "resolve_backend",
            "table"]
 
 
@@ -30,6 +31,18 @@ def quiet_compiler_notices() -> None:
     absl = logging.getLogger("absl")
     if not any(isinstance(f, _NoTotalMass) for f in absl.filters):
         absl.addFilter(_NoTotalMass())
+
+
+# Upstream notices that tell a user of this project nothing they can act on.
+QUIET = (r"Brax System, piplines and environments are not actively being maintained",
+         r"JAXopt is no longer maintained", r"Accessing `\w+` directly from `Data` is deprecated")
+
+
+def quiet_upstream() -> None:
+    """Drops, in this process, the upstream notices of ``QUIET`` and MuJoCo's compiler notice."""
+    for message in QUIET:
+        warnings.filterwarnings("ignore", message=message)
+    quiet_compiler_notices()
 
 
 def make_mjx(name: str, num_envs: int, episode_length: int | None = None,

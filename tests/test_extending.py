@@ -8,7 +8,7 @@ from conftest import merged
 
 from dea_mjx import aggregation as agg
 from dea_mjx.backends import BACKENDS, Backend, register as register_backend
-from dea_mjx.backends.host import HostDriver
+from dea_mjx.drivers.host import HostDriver
 from dea_mjx.rules import RULES, Rule, register as register_rule
 from dea_mjx.run import main
 from envs.tasks import TASK_SOURCES

@@ -114,7 +114,7 @@ def test_a_checkpoint_of_another_device_layout_is_refused_naming_the_change(tmp_
     """The checkpoint's shapes follow the run's device layout: a resume (and tools/kappa_signals.py) names the change."""
     from dea_mjx import parallel
     from dea_mjx.config import ConfigError, load_config
-    from dea_mjx.runner import check_devices, device_change
+    from dea_mjx.parallel import check_devices, device_change
 
     cfg = load_config(["env=cartpole-balance", "parallel_envs=2"])
     spread = parallel.Spread(cfg, 1)

@@ -2,7 +2,7 @@
 
 Brax SAC's update (``brax.training.agents.sac``: ``losses.make_losses``,
 ``gradients.gradient_update_fn``, in ``train.py``'s ``sgd_step`` order, rebuilt by
-``dea_mjx.peer.brax_update``) and ours, from the same parameters (ours mapped into Brax's
+``dea_mjx.brax_sac.brax_update``) and ours, from the same parameters (ours mapped into Brax's
 tree), the same minibatches (terminal and time-limit rows among them), the same observation
 statistics and the same noise (each side's keys split from one key the way each side splits
 it), compute the same critic, actor and α losses and the same parameters, update after update.
@@ -17,7 +17,7 @@ from conftest import merged
 
 from dea_mjx.config import load_config
 from dea_mjx.learner import make_learner, update_keys
-from dea_mjx.peer import brax_transitions, brax_update
+from dea_mjx.brax_sac import brax_transitions, brax_update
 
 OBS, ACT, HIDDEN, BATCH, UPDATES = 7, 3, (32, 32), 64, 3
 SETTINGS = ["profile=brax", "algo=sac", "ensemble_size=2", "critic_layer_norm=true", "normalize_obs=true",

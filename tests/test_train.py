@@ -14,9 +14,9 @@ from conftest import merged
 from dea_mjx.config import ConfigError, load_config
 from dea_mjx.logger import read_metrics
 from dea_mjx.run import main
-from dea_mjx.backends.common import seed_keys
+from dea_mjx.drivers.common import seed_keys
 from dea_mjx.runner import train
-from dea_mjx.backends.mjx import make_mjx_train
+from dea_mjx.drivers.mjx import make_mjx_train
 from envs import MjxVecEnv, get_task
 
 TINY = ["env=cartpole-balance", "parallel_envs=2", "total_steps=160", "warmup_steps=64",
@@ -192,7 +192,7 @@ def replay_copies(compiled_text: str, rows: int) -> list[str]:
 def test_no_program_copies_the_replay():
     # A replay copied on every call makes a 1M-row buffer ~10x slower (seen: one seed without
     # vmap, the host step's learning cond). The compiled programs must update it in place.
-    from dea_mjx.backends.host import host_step, make_host_train
+    from dea_mjx.drivers.host import host_step, make_host_train
     from dea_mjx.parallel import Spread
     from envs.types import EnvStep
 

@@ -236,7 +236,7 @@ MODES: dict[str, Callable] = {
 
 
 def main(argv=None) -> int:
-    from dea_mjx.run import quiet_upstream
+    from envs import quiet_upstream
 
     quiet_upstream()  # the notices the training CLI drops would fill the rows' logs here too
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -50,12 +50,12 @@ def ours_program(settings: list[str], batch: int, updates: int) -> str:
 
 
 def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tuple[int, ...] = (256, 256)) -> str:
-    """The optimised HLO of U of Brax SAC's updates in a scan (``dea_mjx.peer.brax_update``:
+    """The optimised HLO of U of Brax SAC's updates in a scan (``dea_mjx.brax_sac.brax_update``:
     Brax's own losses and update functions), obs normalisation on as in our massive preset."""
     from brax.training.acme import running_statistics
     from brax.training.agents.sac import networks as sac_networks
 
-    from dea_mjx.peer import brax_transitions, brax_update
+    from dea_mjx.brax_sac import brax_transitions, brax_update
 
     network = sac_networks.make_sac_networks(OBS, ACT, preprocess_observations_fn=running_statistics.normalize,
                                              hidden_layer_sizes=hidden, q_network_layer_norm=layer_norm)

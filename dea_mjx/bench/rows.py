@@ -52,8 +52,8 @@ def massive_call(env_name: str, envs: int, iterations: int, overrides: tuple[str
     insert + U updates per iteration) for ``iterations`` vector steps, vmapped over ``seeds``;
     ``overrides`` are ``key=value`` settings (N, U, batch, regime, seeds, ...); ``row``
     describes it; ``box["state"]`` is the train state it advances."""
-    from dea_mjx.backends.common import seed_keys
-    from dea_mjx.backends.mjx import make_mjx_train
+    from dea_mjx.drivers.common import seed_keys
+    from dea_mjx.drivers.mjx import make_mjx_train
     from dea_mjx.config import load_config
     from dea_mjx.parallel import Spread
     from envs import make_mjx
@@ -106,8 +106,8 @@ def faithful_call(obs_size: int, action_size: int, ensemble: int, updates: int, 
     """Ours, faithful mode: (call, row). ``call`` runs the host path's per-env-step jitted call
     (store, U updates, next action) ``steps`` times; ``overrides`` are extra ``key=value``
     settings; ``row`` describes it, for ``updates * steps`` updates per call and seed."""
-    from dea_mjx.backends.common import seed_keys
-    from dea_mjx.backends.host import host_step, make_host_train
+    from dea_mjx.drivers.common import seed_keys
+    from dea_mjx.drivers.host import host_step, make_host_train
     from dea_mjx.config import load_config
     from dea_mjx.parallel import Spread
     from envs.types import EnvStep
@@ -169,7 +169,7 @@ def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: in
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
 
-    from dea_mjx.peer import shim_brax_replication
+    from dea_mjx.brax_sac import shim_brax_replication
     from envs import get_task
     from envs.mjx import load_upstream
 

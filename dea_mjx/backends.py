@@ -3,7 +3,7 @@
 A backend's entry says what the rest of the package needs to know of it, so that no backend
 name is compared anywhere else:
 
-* ``driver``: the class that owns every seed's training state (``dea_mjx/backends/<name>.py``;
+* ``driver``: the class that owns every seed's training state (``dea_mjx/drivers/<name>.py``;
   a ``"module:Class"`` path, imported when a run starts, or the class itself);
 * ``envs_in_program``: its envs step inside the compiled chunk program (mjx): it can split one
   seed's envs over devices (``device_strategy=data``), it is what ``parallel_envs`` ≥ 128 means
@@ -73,8 +73,8 @@ def register(backend: Backend) -> Backend:
     return backend
 
 
-register(Backend("mjx", "dea_mjx.backends.mjx:MjxDriver", envs_in_program=True))
-register(Backend("host", "dea_mjx.backends.host:HostDriver", env_processes=True))
+register(Backend("mjx", "dea_mjx.drivers.mjx:MjxDriver", envs_in_program=True))
+register(Backend("host", "dea_mjx.drivers.host:HostDriver", env_processes=True))
 
 
 def resolve(task: Task, backend: str | None) -> Backend:

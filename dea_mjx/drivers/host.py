@@ -12,7 +12,7 @@ import jax
 import numpy as np
 
 from dea_mjx import parallel
-from dea_mjx.backends.common import seed_keys, task_lengths
+from dea_mjx.drivers.common import seed_keys, task_lengths
 from dea_mjx.programs import Programs
 from dea_mjx.train import episode_sums, eval_tally, make_core
 

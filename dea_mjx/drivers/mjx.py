@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dea_mjx import parallel
-from dea_mjx.backends.common import abstract, eval_key, seed_keys, task_lengths, warmup_only
+from dea_mjx.drivers.common import abstract, eval_key, seed_keys, task_lengths, warmup_only
 from dea_mjx.programs import Programs
 from dea_mjx.train import episode_sums, eval_tally, make_core
 
