@@ -37,15 +37,22 @@ def until(run: dict, steps: int) -> dict:
 def card_of(run_dir: Path) -> str | None:
     """The card a run ran on: its study cell's ``cell.json`` (in the run's folder, or its parent
     for the peer's seed folders), else the device its ``summary.json`` names; None when neither
-    says. A study's cells may run on different cards (or a CPU), and their wall seconds mean
-    nothing side by side without it."""
+    says; a CPU named with its model and cores where the run's summary records them. A study's
+    cells may run on different cards (or CPUs), and their wall seconds mean nothing side by
+    side without it."""
+    card = None
     for path, key in ((run_dir / "cell.json", "card"), (run_dir.parent / "cell.json", "card"),
                       (run_dir / "summary.json", "device_kind")):
         if path.exists():
             card = json.loads(path.read_text()).get(key)
             if card:
-                return card.removeprefix("NVIDIA ")
-    return None
+                break
+    if card is None:
+        return None
+    host = json.loads((run_dir / "summary.json").read_text()).get("host") if (run_dir / "summary.json").exists() else None
+    if card == "cpu" and host:
+        return f"cpu ({host['cpu']}, {host['cores']} cores)"
+    return card.removeprefix("NVIDIA ")
 
 
 # Config keys that make two runs of one env and algorithm different experiments: where they
@@ -55,6 +62,7 @@ VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "b
                 "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
                 "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "buffer_size")
 PEERS = ("brax-sac",)
+LINESTYLES = {"dea": "-", "sac": "--", "redq": ":", "brax-sac": "-."}  # the rule is told by the line's style
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
          "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
          "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀",
@@ -142,6 +150,20 @@ def eval_times(run: dict) -> tuple[np.ndarray, np.ndarray]:
     return elapsed, returns
 
 
+def run_wall(run: dict) -> float:
+    """A run's wall seconds: its last log point's ``time/elapsed`` (the clock its summary's
+    ``wall_s`` reads too), NaN where it logged none."""
+    elapsed = [np.nanmax(np.asarray(r["time/elapsed"], float)) for r in run["rows"] if "time/elapsed" in r]
+    return float(elapsed[-1]) if elapsed else float("nan")
+
+
+def cell_wall(members: list[dict]) -> float:
+    """Wall seconds of all of a row's seeds: its runs ran one after another (the peer's seeds,
+    one run each; our seeds, vmapped in one run or a run per seed), so their walls add up."""
+    walls = [run_wall(r) for r in members]
+    return float(np.sum(walls)) if walls and all(np.isfinite(walls)) else float("nan")
+
+
 def time_to_reach(run: dict, target: float) -> float:
     """Wall seconds until the run's seed-mean eval return first reaches ``target`` (NaN: never)."""
     elapsed, returns = eval_times(run)
@@ -171,8 +193,7 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
                       "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
                       "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
                       "card": ", ".join(sorted({r["card"] for r in members if r.get("card")})) or "—",
-                      "wall_s": float(np.median([e[-1] for e in (eval_times(r)[0] for r in members)
-                                                 if e.size] or [np.nan]))})
+                      "wall_s": cell_wall(members)})
     for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
         target = next((r["final"] for r in table if r["env"] == row["env"] and r["algo"] == peer), None)
         members = groups[(row["env"], row["algo"])]
@@ -204,7 +225,7 @@ def number(x: float) -> str:
 
 
 def markdown(table: list[dict], ranks: dict) -> str:
-    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | card | wall s | s to peer final |",
+    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | card | wall s, all seeds | s to peer final |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in table:
         interval = "—" if r["seeds"] < 2 else f"[{number(r['iqm_lo'])}, {number(r['iqm_hi'])}]"
@@ -232,7 +253,8 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
     for env in sorted({r["cfg"]["env"] for r in runs}):
         env_runs = [r for r in runs if r["cfg"]["env"] == env]
         labels = sorted({r["label"] for r in env_runs})
-        colors = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4))
+        palette = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors
+        colors = dict(zip(labels, palette * 2))
         videos = [v for v in (policy_video(r["dir"]) for r in env_runs) if v is not None][:1]
         if videos:  # a row of frames of the first run's played-back policy under the curves
             fig = plt.figure(figsize=(20, 9.4), layout="constrained")
@@ -245,16 +267,17 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
             color = colors[run["label"]]
             steps, values = series(run, "eval/return")
             if len(steps):
-                axes[0].plot(steps, np.nanmean(values, axis=1), color=color)
-                axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
+                axes[0].plot(steps, np.nanmean(values, axis=1), color=color, ls=LINESTYLES.get(run["cfg"]["algo"], "-"))
+                if values.shape[1] > 1:  # a band only where there is a spread to show
+                    axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
             steps, values = series(run, "ensemble/disagreement")
             if len(steps):
                 axes[3].plot(steps, np.nanmean(values, axis=1), color=color)
-            if run["cfg"]["algo"] == "dea":
+            if any("kappa/bar" in r for r in run["rows"]):
                 _plot_kappa(axes[1], axes[2], run, color)
-        axes[0].set(title=f"{env}: eval return (seed mean, min-max band)", xlabel="env steps", ylabel="return")
-        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ",
-                    ylim=(-1, 1))
+        axes[0].set(title=f"{env}: eval return (seed mean; band: min-max over a run's seeds)",
+                    xlabel="env steps", ylabel="return")
+        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ")
         axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
         axes[3].set(title="ensemble disagreement δ (seed mean)", xlabel="env steps",
                     ylabel="mean |Q_i − Q_j|")
@@ -264,7 +287,8 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         for run in env_runs:
             seeds[run["label"]] += run["cfg"]["seeds"]
             run_count[run["label"]] += 1
-        handles = [plt.Line2D([], [], color=colors[k], lw=2) for k in labels]
+        styles = {r["label"]: LINESTYLES.get(r["cfg"]["algo"], "-") for r in env_runs}
+        handles = [plt.Line2D([], [], color=colors[k], lw=2, ls=styles[k]) for k in labels]
         names = [f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)}"
                  f"{f' in {run_count[k]} runs' if run_count[k] > 1 else ''})" for k in labels]
         fig.legend(handles, names, loc="outside lower center", ncol=min(len(labels), 3), frameon=False)

@@ -35,7 +35,9 @@ def quiet_compiler_notices() -> None:
 
 # Upstream notices that tell a user of this project nothing they can act on.
 QUIET = (r"Brax System, piplines and environments are not actively being maintained",
-         r"JAXopt is no longer maintained", r"Accessing `\w+` directly from `Data` is deprecated")
+         r"JAXopt is no longer maintained", r"Accessing `\w+` directly from `Data` is deprecated",
+         # Gymnasium's MuJoCo envs import GLFW, which complains without a display; we never open a window.
+         r".*The DISPLAY environment variable is missing")
 
 
 def quiet_upstream() -> None:

@@ -233,3 +233,11 @@ def test_text_keys_keep_what_the_command_line_wrote():
     assert load_config(["compile_cache=on"]).compile_cache == "on"
     assert load_config(["out_dir=2024"]).out_dir == "2024"
     assert load_config(["kappa_bar_init=-0.5", "progress=false"]).progress is False  # typed keys still typed
+
+
+def test_a_refused_catalogue_task_is_one_line_without_upstream_noise():
+    """Looking a Gymnasium task up builds it, and Gymnasium's MuJoCo envs import GLFW, which
+    warns without a display: the newcomer sees the one line of the refusal, nothing else."""
+    proc = cli("env=Reacher-v5", "backend=mjx")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["error: env 'Reacher-v5' has no 'mjx' backend; it supports: host"]

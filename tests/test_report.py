@@ -192,3 +192,24 @@ def test_until_compares_a_cut_cell_with_finished_ones_at_its_budget(report, tmp_
 def csv_rows(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def test_a_rows_wall_seconds_are_all_its_seeds_and_a_cpu_is_named(report, tmp_path):
+    """The peer trains its seeds one after another, a run each: its row's wall time is their
+    sum, not one seed's; so are ours where a run trained one seed. A CPU run's card names the
+    model and cores its summary recorded."""
+    cfg = {"env": "cheetah-run", "seeds": 1}
+    for i, wall in enumerate((50.0, 60.0, 70.0)):
+        write_run(tmp_path / "brax-sac" / f"seed_{i}", {**cfg, "algo": "brax-sac"},
+                  [{"env_steps": 0, "time/elapsed": 3.0, "eval/return": 1.0},
+                   {"env_steps": 200, "time/elapsed": wall, "eval/return": 400.0}])
+    (tmp_path / "brax-sac" / "cell.json").write_text(json.dumps({"card": "NVIDIA H100 80GB HBM3"}))
+    write_run(tmp_path / "dea", {**cfg, "seeds": 5, "algo": "dea"},
+              [{"env_steps": 200, "time/elapsed": 30.0, "eval/return": [400.0] * 5}])
+    (tmp_path / "dea" / "summary.json").write_text(json.dumps(
+        {"device_kind": "cpu", "host": {"cpu": "Some CPU", "cores": 2}}))
+    runs = [report.read_run(p) for p in (*sorted((tmp_path / "brax-sac").glob("seed_*")), tmp_path / "dea")]
+    rows = {r["algo"]: r for r in report.summarise(runs)}
+    assert rows["brax-sac"]["wall_s"] == 180.0 and rows["brax-sac"]["seeds"] == 3
+    assert rows["dea"]["wall_s"] == 30.0  # five seeds vmapped in one run
+    assert rows["dea"]["card"] == "cpu (Some CPU, 2 cores)"

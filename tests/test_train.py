@@ -216,3 +216,11 @@ def test_no_program_copies_the_replay():
         text = program.lower(state, obs, np.zeros((seeds, 1, 1), np.float32), step, obs,
                              jnp.bool_(True)).compile().as_text()
         assert replay_copies(text, rows) == [], ("host step", seeds)
+
+
+def test_the_last_evaluation_happens_once_when_the_cadence_does_not_divide_the_run(tmp_path):
+    """eval_every=120 on a 250-step run: the multiple at 240 lies closer to the end than half an
+    interval, so the end's evaluation is the only one there (not a second one 10 steps on)."""
+    train(tiny(tmp_path, "total_steps=250", "eval_every=120"))
+    evaluated = [r["env_steps"] for r in read_metrics(tmp_path / "metrics.jsonl") if "eval/return" in r]
+    assert evaluated == [120, 250]
