@@ -32,6 +32,25 @@ def test_disagreement_gradient_is_the_pairwise_signs():
     np.testing.assert_allclose(grad, signs / (n * (n - 1) / 2), rtol=1e-6, atol=1e-7)
 
 
+@pytest.mark.parametrize("n", [2, 3, 10])
+def test_disagreement_has_the_sorted_forms_value_and_gradient_ties_included(n):
+    """The pairwise sum is the sorted form Σ_k (2k − N + 1) q_(k) / C(N, 2): the same value (for
+    N = 2 bit for bit) and the same gradient, at ties too, where a stable sort ranks the later
+    member higher (a different subgradient there would change a run's path after a tie)."""
+    def sorted_form(q):
+        k = jnp.arange(n, dtype=q.dtype).reshape((n,) + (1,) * (q.ndim - 1))
+        return jnp.sum((2 * k - n + 1) * jnp.sort(q, axis=0, stable=True), axis=0) / (n * (n - 1) / 2)
+
+    q = jax.random.normal(jax.random.PRNGKey(n), (n, 64))
+    q = q.at[1].set(q[0]).at[:, :8].set(0.25)  # ties: members 0 and 1 everywhere, all of them in 8 columns
+    value, grad = jax.value_and_grad(lambda v: jnp.sum(agg.disagreement(v)))(q)
+    want_value, want_grad = jax.value_and_grad(lambda v: jnp.sum(sorted_form(v)))(q)
+    np.testing.assert_allclose(value, want_value, rtol=1e-6)
+    np.testing.assert_allclose(grad, want_grad, atol=1e-6)
+    if n == 2:
+        np.testing.assert_array_equal(agg.disagreement(q), sorted_form(q))
+
+
 def test_disagreement_hand_values():
     q = jnp.array([[1.0], [4.0], [0.0]])  # pairs: 3, 1, 4 -> mean 8/3
     np.testing.assert_allclose(agg.disagreement(q), [8.0 / 3.0], rtol=1e-6)
