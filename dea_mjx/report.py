@@ -263,19 +263,19 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
             show_frames(bottom, videos[0])
         else:
             fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
-        for run in env_runs:
-            color = colors[run["label"]]
-            steps, values = series(run, "eval/return")
-            if len(steps):
-                axes[0].plot(steps, np.nanmean(values, axis=1), color=color, ls=LINESTYLES.get(run["cfg"]["algo"], "-"))
+        for label in labels:
+            members = [r for r in env_runs if r["label"] == label]
+            color, style = colors[label], LINESTYLES.get(members[0]["cfg"]["algo"], "-")
+            for steps, values in pooled(members, "eval/return"):
+                axes[0].plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
                 if values.shape[1] > 1:  # a band only where there is a spread to show
                     axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
-            steps, values = series(run, "ensemble/disagreement")
-            if len(steps):
-                axes[3].plot(steps, np.nanmean(values, axis=1), color=color)
-            if any("kappa/bar" in r for r in run["rows"]):
-                _plot_kappa(axes[1], axes[2], run, color)
-        axes[0].set(title=f"{env}: eval return (seed mean; band: min-max over a run's seeds)",
+            for steps, values in pooled(members, "ensemble/disagreement"):
+                axes[3].plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
+            for run in members:
+                if learns_kappa(run):
+                    _plot_kappa(axes[1], axes[2], run, color)
+        axes[0].set(title=f"{env}: eval return (seed mean, min-max)",
                     xlabel="env steps", ylabel="return")
         axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ")
         axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
@@ -297,6 +297,22 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     return written
+
+
+def pooled(runs: list[dict], key: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``series`` of a label's runs, their seeds side by side where all runs logged ``key`` at
+    the same env steps (the peer's seeds, a run each), else each run's own."""
+    parts = [s for s in (series(r, key) for r in runs) if len(s[0])]
+    if len(parts) > 1 and all(np.array_equal(parts[0][0], steps) for steps, _ in parts):
+        return [(parts[0][0], np.concatenate([values for _, values in parts], axis=1))]
+    return parts
+
+
+def learns_kappa(run: dict) -> bool:
+    """Whether the run learned κ̄ and κ: it logged them and they moved (runs of rules without
+    them, from older versions, logged constants; a frozen κ is no trajectory to draw)."""
+    _, bar = series(run, "kappa/bar")
+    return bar.size > 0 and bool(np.nanmax(bar) - np.nanmin(bar) > 1e-5)
 
 
 def policy_video(run_dir: Path) -> Path | None:
