@@ -39,9 +39,9 @@ def map_seeds(fn: Callable, seeds: int, seeded: int = 1, shared: int = 0, squeez
 
     Several seeds: ``vmap`` with axis name ``SEEDS``. One seed (with ``squeeze``): ``fn`` on
     the arrays without that axis, the axis put back on the outputs: XLA on CPU runs
-    reductions over the middle axis of a ``[1, B, F]`` array ~10x slower than over ``[B, F]``
-    (measured: LayerNorm's parameter gradients; a massive-preset update of one seed took 2x
-    as long under ``vmap``), and an unbatched predicate keeps every ``lax.cond`` a real branch."""
+    reductions over the middle axis of a ``[1, B, F]`` array far slower than over ``[B, F]``
+    (LayerNorm's parameter gradients), and an unbatched predicate keeps every ``lax.cond`` a
+    real branch."""
     if seeds > 1 or not squeeze:
         return jax.vmap(fn, in_axes=(0,) * seeded + (None,) * shared, axis_name=SEEDS)
 

@@ -84,7 +84,7 @@ class Core(NamedTuple):
 
 def running_statistics():
     """Brax's running observation statistics, imported at first use: importing brax loads the
-    whole MJX stack (~2 s on a CPU), which a host-backend run without normalisation never needs."""
+    whole MJX stack (seconds on a CPU), which a host-backend run without normalisation never needs."""
     from brax.training.acme import running_statistics as module
 
     return module

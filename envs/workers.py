@@ -2,7 +2,7 @@
 
 A host vector step is a Python loop over CPU MuJoCo envs. With one env per seed and ten seeds
 that loop is short, but an evaluation steps seeds × episodes envs: 100 in the faithful
-cheetah-run cell, ~14 s an evaluation on the GPU machine, a sixth of the cell's time.
+cheetah-run cell, where the evaluations were a large share of the cell's time.
 ``WorkerVecEnv`` splits the envs into contiguous shards, one ``HostVecEnv`` per worker
 process, and steps the shards at once.
 
