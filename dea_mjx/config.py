@@ -58,6 +58,11 @@ def key(default, meaning: str, *, choices: tuple | Callable[[], tuple] | None = 
         "help": meaning, "choices": choices, "resumable": resumable, "program": program})
 
 
+def switch(ours: str, theirs: str, meaning: str):
+    """A choice between our reading (the default) and another implementation's."""
+    return key(ours, meaning, choices=(ours, theirs))
+
+
 def _names(table: dict) -> Callable[[], tuple]:
     return lambda: tuple(table)
 
@@ -112,28 +117,26 @@ class Config:
     # The switches where SAC implementations differ (profile=brax sets each to Brax SAC's choice;
     # the first value is ours, the paper's reading).
     target_entropy_scale: float = key(1.0, "H_target = -scale * |A| when target_entropy is null (Brax: 0.5)")
-    alpha_loss: str = key("log_alpha", "alpha step's loss: log_alpha (log a * gap, gradient gap) | "
-                                       "alpha (a * gap, gradient a * gap; Brax)", choices=("log_alpha", "alpha"))
-    alpha_sample: str = key("actor", "log pi of the alpha step: the actor step's sample | own (a fresh "
-                                     "sample; Brax)", choices=("actor", "own"))
-    layer_norm_at: str = key("pre_activation", "critic LayerNorm: Dense -> LN -> ReLU (pre_activation) | "
-                                               "Dense -> ReLU -> LN (post_activation; Brax)",
-                             choices=("pre_activation", "post_activation"))
-    actor_critics: str = key("updated", "the actor step reads the critics updated by this update's "
-                                        "critic step | pre_update (Brax)", choices=("updated", "pre_update"))
-    critic_loss: str = key("sum", "critic loss: sum over members of the batch mean (REDQ's) | half_mean "
-                                  "(1/2 of the mean over members and batch; Brax)", choices=("sum", "half_mean"))
-    policy_std: str = key("exp_clip", "policy scale: exp(clip(log sigma, -20, 2)) | softplus (softplus + "
-                                      "0.001; Brax)", choices=("exp_clip", "softplus"))
-    kernel_init: str = key("lecun_normal", "initialiser of every Dense kernel: lecun_normal (flax's) | "
-                                           "lecun_uniform (Brax)", choices=("lecun_normal", "lecun_uniform"))
-    autoreset: str = key("fresh", "mjx: a finished env restarts from a fresh random reset | first_state "
-                                  "(its own first state again; Brax's and Playground's wrappers)",
-                         choices=("fresh", "first_state"))
-    truncation: str = key("bootstrap", "a time-limit row: bootstrap from its true last observation | mask "
-                                       "(left out of the critic loss; Brax)", choices=("bootstrap", "mask"))
-    warmup_actions: str = key("uniform", "warm-up actions: uniform random | policy (the untrained policy's "
-                                         "samples; Brax's prefill)", choices=("uniform", "policy"))
+    alpha_loss: str = switch("log_alpha", "alpha", "alpha step's loss: log_alpha (log a * gap, gradient gap) | "
+                                                    "alpha (a * gap, gradient a * gap; Brax)")
+    alpha_sample: str = switch("actor", "own", "log pi of the alpha step: the actor step's sample | own (a "
+                                               "fresh sample; Brax)")
+    layer_norm_at: str = switch("pre_activation", "post_activation", "critic LayerNorm: Dense -> LN -> ReLU "
+                                "(pre_activation) | Dense -> ReLU -> LN (post_activation; Brax)")
+    actor_critics: str = switch("updated", "pre_update", "the actor step reads the critics updated by this "
+                                                         "update's critic step | pre_update (Brax)")
+    critic_loss: str = switch("sum", "half_mean", "critic loss: sum over members of the batch mean (REDQ's) | "
+                                                  "half_mean (1/2 of the mean over members and batch; Brax)")
+    policy_std: str = switch("exp_clip", "softplus", "policy scale: exp(clip(log sigma, -20, 2)) | softplus "
+                                                     "(softplus + 0.001; Brax)")
+    kernel_init: str = switch("lecun_normal", "lecun_uniform", "initialiser of every Dense kernel: lecun_normal "
+                                                               "(flax's) | lecun_uniform (Brax)")
+    autoreset: str = switch("fresh", "first_state", "mjx: a finished env restarts from a fresh random reset | "
+                                                    "first_state (its own first state again; Brax's wrappers)")
+    truncation: str = switch("bootstrap", "mask", "a time-limit row: bootstrap from its true last observation | "
+                                                  "mask (left out of the critic loss; Brax)")
+    warmup_actions: str = switch("uniform", "policy", "warm-up actions: uniform random | policy (the untrained "
+                                                      "policy's samples; Brax's prefill)")
     # Task overrides (0 = the task's own).
     episode_length: int = key(0, "agent steps per episode; 0 = the task's")
     action_repeat: int = key(0, "physics steps per agent step; 0 = the task's")
