@@ -111,7 +111,7 @@ def test_map_seeds_binds_the_seeds_axis_and_runs_one_seed_without_a_batch_axis()
 
 
 def test_a_checkpoint_of_another_device_layout_is_refused_naming_the_change(tmp_path):
-    """The checkpoint's shapes follow the run's device layout: a resume (and tools/kappa_signals.py) names the change."""
+    """The checkpoint's shapes follow the run's device layout: a resume (and a tool that opens the run) names the change."""
     from dea_mjx import parallel
     from dea_mjx.config import ConfigError, load_config
     from dea_mjx.parallel import check_devices, device_change

@@ -1,4 +1,4 @@
-"""tools/report.py on hand-made runs: IQM, AULC, variants kept apart, time to the peer's final."""
+"""dea_mjx.report on hand-made runs: IQM, AULC, variants kept apart, time to the peer's final."""
 
 import csv
 import json
@@ -76,7 +76,7 @@ def test_markdown_rounds_returns_and_shows_no_interval_for_one_seed(report, tmp_
 
 
 def test_kappa_signals_restores_the_run_and_splits_the_sign_by_terminal_rows(tmp_path):
-    """tools/kappa_signals.py on a tiny Hopper-v5 DEA run (random hoppers fall, so the replay
+    """dea_mjx.kappa_signals on a tiny Hopper-v5 DEA run (random hoppers fall, so the replay
     holds terminal rows): κ̄ and κ as the run ended, and the split adding up."""
     from dea_mjx.logger import read_metrics
     from dea_mjx.run import main as run

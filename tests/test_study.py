@@ -1,4 +1,4 @@
-"""tools/study.py: cells run in order under one budget; a finished cell is kept with its record,
+"""dea_mjx.study: cells run in order under one budget; a finished cell is kept with its record,
 a cell cut short is kept apart as partial (never read as a result) and redone next time, or
 continued from its checkpoint where the cell writes them."""
 
@@ -154,7 +154,7 @@ FAKE_PEER = """
 import json, os, sys, time
 from pathlib import Path
 out, seeds, steps = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-for i in range(seeds):  # as tools/brax_peer.py: seeds in turn, a finished one skipped
+for i in range(seeds):  # as dea_mjx.peer: seeds in turn, a finished one skipped
     seed = out / f"seed_{i}"
     if (seed / "summary.json").exists():
         continue

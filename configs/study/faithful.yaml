@@ -10,7 +10,7 @@ cells:
   # Interactive regime (N = 2, UTD 1), dm_control on CPU MuJoCo, 100k env steps. The DEA cell's
   # cut attempt on an H100 (92% in 569 s: 4.6 ms a vector step while training, ~14 s each of
   # seven evaluations of 10 episodes per seed) put the cell at ~620 s, over the ~570 s a call
-  # leaves. Now six evaluations (tools/study.py) of 100 envs over 8 worker processes: cost_s
+  # leaves. Now six evaluations (dea_mjx/study.py) of 100 envs over 8 worker processes: cost_s
   # is that attempt less ~80 s of evaluation, an estimate until a cell runs.
   # The DEA and SAC cells ran whole on a 2-core CPU instead (8,499 s, 7,115 s) when no device
   # machine started. The REDQ cell was cut at 50% (8,187 s) on a 2-core CPU half as fast,
@@ -18,7 +18,7 @@ cells:
   - {task: cheetah-run, algo: dea, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
      extra: [buffer_size=100000, eval_workers=8]}
   # REDQ checkpoints at every log point, so an attempt cut by its budget (or a session's end)
-  # is resumed from there by the next one rather than redone (tools/study.py).
+  # is resumed from there by the next one rather than redone (dea_mjx/study.py).
   - {task: cheetah-run, algo: redq, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,
      extra: [buffer_size=100000, eval_workers=8, checkpoint_every=8334]}
   - {task: cheetah-run, algo: sac, regime: interactive, seeds: 10, steps: 100000, cost_s: 545,

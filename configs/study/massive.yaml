@@ -7,7 +7,7 @@ cells:
   - {task: ant, algo: sac, regime: massive, seeds: 5, steps: 3000000, cost_s: 150,
      extra: [ensemble_size=2]}
   - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200}
-  # Brax SAC set like our massive preset (tools/brax_peer.py: like_ours), 3M steps per seed.
+  # Brax SAC set like our massive preset (dea_mjx/peer.py: like_ours), 3M steps per seed.
   - {task: ant, algo: brax-sac, seeds: 5, steps: 3000000, cost_s: 450}
   # Brax SAC's target entropy, -|A|/2 (-4 on ant), in ours (SAC's and the paper's is -|A|):
   # the one learner setting of the pair above that is known to differ.
