@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from dea_mjx.brax_sac import shim_brax_replication
+from dea_mjx.io import host_description
 
 
 def preset(task) -> dict:
@@ -116,7 +117,8 @@ def train_seed(task, cfg: dict, seed: int, out: Path, eval_index: int, stochasti
             task, lambda obs, t: sample(obs, jax.random.fold_in(noise, t))[0], seed, eval_index, stochastic_envs)
     rows[-1] |= final  # the last progress row is the final evaluation
     (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    done = {"seed": seed, "wall_s": wall, **final}
+    done = {"seed": seed, "wall_s": wall, "device_kind": jax.devices()[0].device_kind, "host": host_description(),
+            **final}
     (out / "summary.json").write_text(json.dumps(done) + "\n")
     return done
 

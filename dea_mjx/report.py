@@ -60,7 +60,9 @@ def card_of(run_dir: Path) -> str | None:
 # of ``SHORT`` (the paper's symbols where it has one).
 VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
                 "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
-                "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "buffer_size")
+                "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "buffer_size", "profile",
+                "target_entropy_scale", "alpha_loss", "alpha_sample", "layer_norm_at", "actor_critics", "critic_loss",
+                "policy_std", "kernel_init", "autoreset", "truncation", "warmup_actions")
 PEERS = ("brax-sac",)
 LINESTYLES = {"dea": "-", "sac": "--", "redq": ":", "brax-sac": "-."}  # the rule is told by the line's style
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
@@ -69,7 +71,12 @@ SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "
          "target_entropy": "H_target", "matmul_dtype": "matmul", "critic_lr": "lr", "buffer_size": "replay"}
 # What a null setting means, for labels (no "|": labels go into markdown tables).
 # A key missing from an older run's config.yaml is its default then.
-NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32"}
+NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32", "profile": "none"}
+# A key missing from an older run's config.yaml meant its default then.
+DEFAULTS = {"profile": "", "target_entropy_scale": 1.0, "alpha_loss": "log_alpha", "alpha_sample": "actor",
+            "layer_norm_at": "pre_activation", "actor_critics": "updated", "critic_loss": "sum",
+            "policy_std": "exp_clip", "kernel_init": "lecun_normal", "autoreset": "fresh", "truncation": "bootstrap",
+            "warmup_actions": "uniform"}
 
 
 def label_variants(runs: list[dict]) -> None:
@@ -82,15 +89,31 @@ def label_variants(runs: list[dict]) -> None:
         else:
             groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
     for members in groups.values():
-        differ = [k for k in VARIANT_KEYS if len({shown(k, m["cfg"].get(k)) for m in members}) > 1]
+        value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)))  # noqa: E731
+        differ = [k for k in VARIANT_KEYS if len({value(m, k) for m in members}) > 1
+                  and not (k in DEFAULTS and k != "profile" and all(by_profile(m, k) for m in members))]
         for run in members:
-            extra = ", ".join(f"{SHORT.get(k, k)}={shown(k, run['cfg'].get(k))}" for k in differ)
+            extra = ", ".join(f"{SHORT.get(k, k)}={value(run, k)}" for k in differ)
             run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
 
 
+def by_profile(run: dict, key: str) -> bool:
+    """Whether the run's value of a switch is what its profile (or, with none, the default)
+    sets: then the label's ``profile=`` says it already."""
+    profile = run["cfg"].get("profile") or ""
+    preset = {}
+    if profile:
+        path = Path(__file__).resolve().parent.parent / "configs" / "profile" / f"{profile}.yaml"
+        preset = (yaml.safe_load(path.read_text()) or {}) if path.exists() else {}
+    want = preset.get(key, DEFAULTS[key])
+    return str(run["cfg"].get(key, DEFAULTS[key])) == str(want)
+
+
 def shown(key: str, value) -> str:
-    """A variant key's value as a label shows it (a null as what it means)."""
-    return NULL_MEANS.get(key, "None") if value is None else str(value)
+    """A variant key's value as a label shows it (a null or an empty text as what it means)."""
+    if value is None or value == "":
+        return NULL_MEANS.get(key, "None")
+    return str(value)
 
 
 def per_seed(value, seeds: int) -> np.ndarray:
@@ -281,8 +304,15 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
         axes[3].set(title="ensemble disagreement δ (seed mean)", xlabel="env steps",
                     ylabel="mean |Q_i − Q_j|")
+        steps_ticks = plt.FuncFormatter(lambda x, _: f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1e3:g}k")
         for ax in axes:
             ax.grid(alpha=0.3)
+            ax.xaxis.set_major_formatter(steps_ticks)
+        if not any(learns_kappa(r) for r in env_runs):
+            for ax in axes[1:3]:
+                ax.cla()
+                ax.set_axis_off()
+                ax.text(0.5, 0.5, "no run here learns κ̄ and κ", ha="center", va="center", transform=ax.transAxes)
         seeds, run_count = defaultdict(int), defaultdict(int)  # a label's seeds over all its runs
         for run in env_runs:
             seeds[run["label"]] += run["cfg"]["seeds"]
