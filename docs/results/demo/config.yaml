@@ -1,0 +1,72 @@
+env: cartpole-balance
+backend: mjx
+algo: dea
+regime: ''
+profile: ''
+parallel_envs: 2
+seeds: 1
+seed: 0
+total_steps: 20000
+warmup_steps: 5000
+updates_per_step: 1
+batch_size: 256
+buffer_size: 1000000
+replay: uniform
+ensemble_size: 2
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: false
+critic_members: auto
+matmul_dtype: float32
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: updated
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: false
+reward_scale: 1.0
+target_entropy_scale: 1.0
+alpha_loss: log_alpha
+alpha_sample: actor
+layer_norm_at: pre_activation
+actor_critics: updated
+critic_loss: sum
+policy_std: exp_clip
+kernel_init: lecun_normal
+autoreset: fresh
+truncation: bootstrap
+warmup_actions: uniform
+episode_length: 0
+action_repeat: 0
+env_workers: 0
+eval_workers: 0
+eval_every: 2500
+eval_episodes: 5
+log_every: 2000
+out_dir: runs/demo
+progress: true
+compile_cache: 'on'
+checkpoint_every: 0
+keep: 2
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 128.0
+  vector_steps: 10000
+  total_updates: 7500
+  platform: cpu
+  critic_members: vmap
+  devices: 1
+  device_strategy: seeds
+  device_kind: cpu
