@@ -380,12 +380,12 @@ def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:
 
 
 def unfinished_cell(run: Path, named: Path) -> Path | None:
-    """The unfinished study cell (``*.partial``) between the folder named on the command line
-    and a run folder under it, or None."""
+    """The unfinished study cell (``*.partial``, or ``*.running``: an attempt under way) between
+    the folder named on the command line and a run folder under it, or None."""
     for parent in [run, *run.parents]:
         if parent == named:
             return None
-        if parent.name.endswith(".partial"):
+        if parent.name.endswith((".partial", ".running")):
             return parent
     return None
 
