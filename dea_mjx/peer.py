@@ -64,18 +64,19 @@ def measured_as_ours(cfg: dict, eval_episodes: int) -> dict:
     return cfg | {"deterministic_eval": True, "num_eval_envs": eval_episodes}
 
 
-def our_episodes_return(task, act, seed: int, index: int, episodes: int) -> float:
-    """Mean return of ``act(obs, t) -> action`` on the very episodes our evaluation number
-    ``index`` of seed ``seed`` plays (our eval env, the task's episode length, its reset key)."""
+def our_episodes_return(task, act, seed: int, at: int, episodes: int) -> float:
+    """Mean return of ``act(obs, t) -> action`` on the very episodes our evaluation at env step
+    ``at`` of seed ``seed`` plays (our eval env, the task's episode length, its reset key)."""
+    from dea_mjx.drivers.common import EVAL_STREAM
     from dea_mjx.drivers.mjx import episode_returns
     from envs import MjxVecEnv
 
     env = MjxVecEnv(task, episodes)
-    key = jax.random.fold_in(jax.random.PRNGKey(seed), 10_000 + index)  # backends.common.eval_key
+    key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), EVAL_STREAM), at)  # eval_key's
     return float(jnp.mean(jax.jit(lambda k: episode_returns(env, act, k))(key)))
 
 
-def train_seed(task, cfg: dict, seed: int, out: Path, eval_index: int, stochastic_envs: int = 0) -> dict:
+def train_seed(task, cfg: dict, seed: int, out: Path, eval_at: int, stochastic_envs: int = 0) -> dict:
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
     from mujoco_playground import wrapper
@@ -110,11 +111,11 @@ def train_seed(task, cfg: dict, seed: int, out: Path, eval_index: int, stochasti
     wall = time.perf_counter() - start
     greedy = make_policy(params, deterministic=True)
     final = {"eval/return_our_episodes": our_episodes_return(
-        task, lambda obs, t: greedy(obs, jax.random.PRNGKey(0))[0], seed, eval_index, int(cfg["num_eval_envs"]))}
+        task, lambda obs, t: greedy(obs, jax.random.PRNGKey(0))[0], seed, eval_at, int(cfg["num_eval_envs"]))}
     if stochastic_envs:
         sample, noise = make_policy(params, deterministic=False), jax.random.PRNGKey(seed)
         final["eval/return_stochastic"] = our_episodes_return(
-            task, lambda obs, t: sample(obs, jax.random.fold_in(noise, t))[0], seed, eval_index, stochastic_envs)
+            task, lambda obs, t: sample(obs, jax.random.fold_in(noise, t))[0], seed, eval_at, stochastic_envs)
     rows[-1] |= final  # the last progress row is the final evaluation
     (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     done = {"seed": seed, "wall_s": wall, "device_kind": jax.devices()[0].device_kind, "host": host_description(),
@@ -160,12 +161,13 @@ def main(argv=None) -> int:
         if value:
             cfg[key] = value
     cfg["max_replay_size"] = min(cfg["max_replay_size"], 1_000_000)  # as ours: 1M rows per seed
-    eval_index = max(int(cfg["num_evals"]) - 2, 0)  # our final evaluation's number (Brax adds one at step 0)
+    envs = int(cfg["num_envs"])  # our final evaluation: at the first whole vector step past the budget
+    eval_at = -(-int(cfg["num_timesteps"]) // envs) * envs
     for i in range(args.seeds):
         seed_dir = args.out / f"seed_{args.seed + i}"
         if (seed_dir / "summary.json").exists():  # finished by an earlier, interrupted call
             continue
-        done = train_seed(task, cfg, args.seed + i, seed_dir, eval_index, args.stochastic_eval)
+        done = train_seed(task, cfg, args.seed + i, seed_dir, eval_at, args.stochastic_eval)
         print(f"done brax-sac {task.name} seed {done['seed']} in {done['wall_s']:.0f} s", flush=True)
     return 0
 

@@ -60,13 +60,17 @@ def pick_renderer() -> str | None:
     return None
 
 
-def last_eval_index(run_dir: Path) -> tuple[int, list | float | None]:
-    """(the number of the run's last evaluation, what it logged), counted in its metrics."""
+def last_eval(run_dir: Path) -> tuple[int, list | float | None]:
+    """(the env step of the run's last evaluation, what it logged there), from its metrics; the
+    run's end where it logged none."""
     from dea_mjx.io import read_jsonl
 
     path = run_dir / "metrics.jsonl"
-    rows = [r for r in read_jsonl(path) if r.get("eval/return") is not None] if path.exists() else []
-    return max(len(rows) - 1, 0), (rows[-1]["eval/return"] if rows else None)
+    rows = read_jsonl(path) if path.exists() else []
+    evaluated = [r for r in rows if r.get("eval/return") is not None]
+    if evaluated:
+        return int(evaluated[-1]["env_steps"]), evaluated[-1]["eval/return"]
+    return (int(rows[-1]["env_steps"]) if rows else 0), None
 
 
 def play_mjx(policy, index: int, episodes: int):
@@ -207,16 +211,16 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     episodes = args.episodes or policy.cfg.eval_episodes
-    index, logged = last_eval_index(args.run_dir)
+    index, logged = last_eval(args.run_dir)
     play = play_mjx if policy.backend == "mjx" else play_host
     returns, qpos, model, dt = play(policy, index, episodes)
     print(f"{policy.task.name} ({policy.backend}), seed {policy.seed_index} of {policy.seeds}, {policy.source} "
-          f"policy, {episodes} episodes of evaluation {index}:")
+          f"policy, {episodes} episodes of the evaluation at {index:,} env steps:")
     print("returns: " + ", ".join(f"{r:.1f}" for r in returns) + f"; mean {float(returns.mean()):.2f}")
     if logged is not None and policy.source == "final" and episodes == policy.cfg.eval_episodes:
         run_value = logged[policy.seed_index] if isinstance(logged, list) else logged
         print(f"the run's last evaluation of this seed logged {run_value:.2f}")
-    summary = {"returns": [float(r) for r in returns], "mean": float(returns.mean()), "evaluation": index,
+    summary = {"returns": [float(r) for r in returns], "mean": float(returns.mean()), "env_steps": index,
                "seed_index": policy.seed_index, "source": policy.source}
     if args.no_video:
         print(json.dumps(summary))

@@ -189,7 +189,7 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
         if learning and (final or eval_due(cfg, before, end * E)):
             logger.status("evaluating")
             evaluating = time.time()
-            record["eval/return"] = driver.evaluate(meta["eval_count"])
+            record["eval/return"] = driver.evaluate(end * E)
             evaluate_s += time.time() - evaluating
             meta = meta | {"eval_count": meta["eval_count"] + 1, "last_eval": _listify(record["eval/return"])}
         record["updates"] = driver.updates()

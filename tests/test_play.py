@@ -74,7 +74,7 @@ def test_play_replays_the_last_evaluation_and_writes_a_video(backend, runs):
     text, summary = play(run, "--seed-index", str(seed))
     expected = logged[seed] if isinstance(logged, list) else logged
     assert summary["mean"] == pytest.approx(expected, rel=1e-5, abs=1e-4), text
-    assert len(summary["returns"]) == 2 and summary["evaluation"] == 1  # the second of two evaluations
+    assert len(summary["returns"]) == 2 and summary["env_steps"] == {"mjx": 256, "host": 200}[backend]  # the end
     if "video" not in summary:  # no headless GL here: said in one line, returns still there
         assert "no video: MuJoCo opened no headless GL context" in text
         pytest.skip("no EGL or OSMesa context on this machine")

@@ -13,9 +13,14 @@ def seed_keys(cfg) -> jax.Array:
     return jnp.stack([jax.random.PRNGKey(cfg.seed + i) for i in range(cfg.seeds)])
 
 
-def eval_key(cfg, index: int) -> jax.Array:
-    """Evaluation keys are separate from the training stream, so evaluating changes nothing."""
-    return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(cfg.seed + i), 10_000 + index)
+EVAL_STREAM = 10_000  # folded into a seed's key for its evaluations: apart from the training stream
+
+
+def eval_key(cfg, at: int) -> jax.Array:
+    """The reset keys of the evaluation at env step ``at`` (per seed): apart from the training
+    stream, so evaluating changes nothing, and a function of ``at`` alone, so that a run cut,
+    extended or evaluated more often evaluates a given step on the same episodes."""
+    return jnp.stack([jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(cfg.seed + i), EVAL_STREAM), at)
                       for i in range(cfg.seeds)])
 
 

@@ -195,8 +195,8 @@ class HostDriver:
             return {"steps": steps, **dict(zip(("env_ms", "launch_ms", "wait_ms"), ms))}
         return {phase: per_step(*split) for phase, split in self.seconds.items()}
 
-    def evaluate(self, index: int) -> np.ndarray:
-        return host_evaluate(self.eval_env, self._greedy, self.state, self.S, episode_seeds(self.cfg, index))
+    def evaluate(self, at: int) -> np.ndarray:
+        return host_evaluate(self.eval_env, self._greedy, self.state, self.S, episode_seeds(self.cfg, at))
 
     def save(self, ckpt, step: int, meta: dict) -> None:
         host = {"env": self.env.get_state(), "obs": self.obs, "action": self.action,
@@ -231,8 +231,9 @@ def eval_seeds(cfg) -> list[int]:
     return [10**6 + (cfg.seed + i) * 1000 + j for i in range(cfg.seeds) for j in range(cfg.eval_episodes)]
 
 
-def episode_seeds(cfg, index: int) -> list[int]:
-    """The initial-state seeds of evaluation number ``index``'s episodes (one per eval env):
-    each evaluation its own, fixed, so that it can be played again (``dea_mjx.play``). The
-    first evaluation's are the eval envs' own seeds."""
-    return [s + 10**7 * index for s in eval_seeds(cfg)]
+def episode_seeds(cfg, at: int) -> list[int]:
+    """The initial-state seeds of the episodes of the evaluation at env step ``at`` (one per
+    eval env): a function of ``at`` alone, like the mjx backend's keys, so that a step is
+    evaluated on the same episodes however the run was cut, and can be played again
+    (``dea_mjx.play``)."""
+    return [(s * 1_000_003 + at) % (2**31 - 1) for s in eval_seeds(cfg)]

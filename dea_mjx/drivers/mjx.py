@@ -169,9 +169,9 @@ class MjxDriver:
         metrics = jax.device_get(self.spread.first_device(metrics))  # data: the same on every device
         return metrics if learning else warmup_only(metrics)
 
-    def evaluate(self, index: int) -> np.ndarray:
+    def evaluate(self, at: int) -> np.ndarray:
         state = self.spread.first_device(self.state) if self.spread.data else self.state
-        return np.asarray(self._evaluate(state, self.spread.place_seeds(eval_key(self.cfg, index))))
+        return np.asarray(self._evaluate(state, self.spread.place_seeds(eval_key(self.cfg, at))))
 
     def save(self, ckpt, step: int, meta: dict) -> None:
         ckpt.save(step, self.state, meta)
