@@ -67,12 +67,12 @@ def measured_as_ours(cfg: dict, eval_episodes: int) -> dict:
 def our_episodes_return(task, act, seed: int, at: int, episodes: int) -> float:
     """Mean return of ``act(obs, t) -> action`` on the very episodes our evaluation at env step
     ``at`` of seed ``seed`` plays (our eval env, the task's episode length, its reset key)."""
-    from dea_mjx.drivers.common import EVAL_STREAM
+    from dea_mjx.drivers.common import seed_eval_key
     from dea_mjx.drivers.mjx import episode_returns
     from envs import MjxVecEnv
 
     env = MjxVecEnv(task, episodes)
-    key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), EVAL_STREAM), at)  # eval_key's
+    key = seed_eval_key(seed, at)
     return float(jnp.mean(jax.jit(lambda k: episode_returns(env, act, k))(key)))
 
 

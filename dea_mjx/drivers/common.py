@@ -16,12 +16,16 @@ def seed_keys(cfg) -> jax.Array:
 EVAL_STREAM = 10_000  # folded into a seed's key for its evaluations: apart from the training stream
 
 
+def seed_eval_key(seed: int, at: int) -> jax.Array:
+    """The reset key of the evaluation at env step ``at`` of the seed ``seed``: apart from the
+    training stream, so evaluating changes nothing, and a function of ``at`` alone, so that a
+    run cut, extended or evaluated more often evaluates a given step on the same episodes."""
+    return jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), EVAL_STREAM), at)
+
+
 def eval_key(cfg, at: int) -> jax.Array:
-    """The reset keys of the evaluation at env step ``at`` (per seed): apart from the training
-    stream, so evaluating changes nothing, and a function of ``at`` alone, so that a run cut,
-    extended or evaluated more often evaluates a given step on the same episodes."""
-    return jnp.stack([jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(cfg.seed + i), EVAL_STREAM), at)
-                      for i in range(cfg.seeds)])
+    """``seed_eval_key`` of each of the run's seeds, stacked [seeds, 2]."""
+    return jnp.stack([seed_eval_key(cfg.seed + i, at) for i in range(cfg.seeds)])
 
 
 def task_lengths(cfg) -> dict:
