@@ -283,7 +283,8 @@ def settle(out: Path, cell: dict, code: int | None, ended: float) -> str:
     if finished:  # the record is config, metrics, summary: heavy outputs go
         for heavy in ("checkpoints", "tb"):
             shutil.rmtree(running / heavy, ignore_errors=True)
-        (running / "params.msgpack").unlink(missing_ok=True)
+        for heavy in ("params.msgpack", "policy.msgpack"):
+            (running / heavy).unlink(missing_ok=True)
     target = cell_dir(out, cell, "" if finished else ".partial")
     shutil.rmtree(target, ignore_errors=True)
     running.rename(target)
