@@ -50,17 +50,18 @@ PROFILES = ("brax",)
 
 
 def key(default, meaning: str, *, choices: tuple | Callable[[], tuple] | None = None,
-        resumable: bool = False, program: bool = True):
+        resumable: bool = False, program: bool = True, switch: bool = False):
     """A schema field and its facts: the one-line meaning (``--help``), the allowed values
     (a tuple, or a function giving the names of a table that may grow), whether a resume may
-    change it, and whether it enters a compiled program (else the host loop alone reads it)."""
+    change it, whether it enters a compiled program (else the host loop alone reads it), and
+    whether it is one of the switches where SAC implementations differ (what a profile sets)."""
     return dataclasses.field(default=default, metadata={
-        "help": meaning, "choices": choices, "resumable": resumable, "program": program})
+        "help": meaning, "choices": choices, "resumable": resumable, "program": program, "switch": switch})
 
 
 def switch(ours: str, theirs: str, meaning: str):
     """A choice between our reading (the default) and another implementation's."""
-    return key(ours, meaning, choices=(ours, theirs))
+    return key(ours, meaning, choices=(ours, theirs), switch=True)
 
 
 def _names(table: dict) -> Callable[[], tuple]:
@@ -116,7 +117,8 @@ class Config:
     reward_scale: float = key(1.0, "rewards are multiplied by this before they enter the replay")
     # The switches where SAC implementations differ (profile=brax sets each to Brax SAC's choice;
     # the first value is ours, the paper's reading).
-    target_entropy_scale: float = key(1.0, "H_target = -scale * |A| when target_entropy is null (Brax: 0.5)")
+    target_entropy_scale: float = key(1.0, "H_target = -scale * |A| when target_entropy is null (Brax: 0.5)",
+                                      switch=True)
     alpha_loss: str = switch("log_alpha", "alpha", "alpha step's loss: log_alpha (log a * gap, gradient gap) | "
                                                     "alpha (a * gap, gradient a * gap; Brax)")
     alpha_sample: str = switch("actor", "own", "log pi of the alpha step: the actor step's sample | own (a "
@@ -189,6 +191,8 @@ FACTS = {f.name: f.metadata for f in fields(Config)}
 RESUMABLE = tuple(k for k in KEYS if FACTS[k]["resumable"])
 # What the host loop alone reads: these never enter a compiled program (nor its cache key).
 HOST_ONLY = tuple(k for k in KEYS if not FACTS[k]["program"])
+SWITCHES = tuple(k for k in KEYS if FACTS[k]["switch"])  # what a profile (configs/profile/) sets
+DEFAULTS = {f.name: f.default for f in fields(Config)}
 CHANGEABLE = ", ".join(k for k in RESUMABLE if k not in ("resume", "out_dir"))  # as messages list them
 EXAMPLES = {int: "batch_size=256", float: "tau=0.005", bool: "learn_kappa=false",
             str: "algo=sac", tuple: "hidden_sizes=[256,256]"}

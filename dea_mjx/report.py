@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from dea_mjx.config import CONFIG_DIR, DEFAULTS, SWITCHES
+
 
 def read_run(run_dir: Path) -> dict:
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -61,8 +63,7 @@ def card_of(run_dir: Path) -> str | None:
 VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
                 "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
                 "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "buffer_size", "profile",
-                "target_entropy_scale", "alpha_loss", "alpha_sample", "layer_norm_at", "actor_critics", "critic_loss",
-                "policy_std", "kernel_init", "autoreset", "truncation", "warmup_actions")
+                *SWITCHES)
 PEERS = ("brax-sac",)
 LINESTYLES = {"dea": "-", "sac": "--", "redq": ":", "brax-sac": "-."}  # the rule is told by the line's style
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
@@ -72,11 +73,6 @@ SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "
 # What a null setting means, for labels (no "|": labels go into markdown tables).
 # A key missing from an older run's config.yaml is its default then.
 NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32", "profile": "none"}
-# A key missing from an older run's config.yaml meant its default then.
-DEFAULTS = {"profile": "", "target_entropy_scale": 1.0, "alpha_loss": "log_alpha", "alpha_sample": "actor",
-            "layer_norm_at": "pre_activation", "actor_critics": "updated", "critic_loss": "sum",
-            "policy_std": "exp_clip", "kernel_init": "lecun_normal", "autoreset": "fresh", "truncation": "bootstrap",
-            "warmup_actions": "uniform"}
 
 
 def label_variants(runs: list[dict]) -> None:
@@ -89,9 +85,10 @@ def label_variants(runs: list[dict]) -> None:
         else:
             groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
     for members in groups.values():
+        # A key missing from an older run's config.yaml meant the schema's default then.
         value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)))  # noqa: E731
         differ = [k for k in VARIANT_KEYS if len({value(m, k) for m in members}) > 1
-                  and not (k in DEFAULTS and k != "profile" and all(by_profile(m, k) for m in members))]
+                  and not (k in SWITCHES and all(by_profile(m, k) for m in members))]
         for run in members:
             extra = ", ".join(f"{SHORT.get(k, k)}={value(run, k)}" for k in differ)
             run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
@@ -103,7 +100,7 @@ def by_profile(run: dict, key: str) -> bool:
     profile = run["cfg"].get("profile") or ""
     preset = {}
     if profile:
-        path = Path(__file__).resolve().parent.parent / "configs" / "profile" / f"{profile}.yaml"
+        path = CONFIG_DIR / "profile" / f"{profile}.yaml"
         preset = (yaml.safe_load(path.read_text()) or {}) if path.exists() else {}
     want = preset.get(key, DEFAULTS[key])
     return str(run["cfg"].get(key, DEFAULTS[key])) == str(want)
