@@ -73,7 +73,7 @@ def our_episodes_return(task, act, seed: int, at: int, episodes: int) -> float:
 
     env = MjxVecEnv(task, episodes)
     key = seed_eval_key(seed, at)
-    return float(jnp.mean(jax.jit(lambda k: episode_returns(env, act, k))(key)))
+    return float(jnp.mean(jax.jit(lambda k: episode_returns(env, act, k)[0])(key)))
 
 
 def train_seed(task, cfg: dict, seed: int, out: Path, eval_at: int, stochastic_envs: int = 0) -> dict:

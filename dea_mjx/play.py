@@ -76,33 +76,17 @@ def last_eval(run_dir: Path) -> tuple[int, list | float | None]:
 def play_mjx(policy, index: int, episodes: int):
     """(returns [episodes], qpos of episode 0 per step while it runs) on the mjx backend."""
     import jax
-    import jax.numpy as jnp
 
     from dea_mjx.drivers.common import eval_key
-    from dea_mjx.train import eval_tally
+    from dea_mjx.drivers.mjx import episode_returns
     from envs import MjxVecEnv
 
     env = MjxVecEnv(policy.task, episodes, episode_length=policy.cfg.episode_length or None,
                     action_repeat=policy.cfg.action_repeat or None)
     key = eval_key(policy.cfg, index)[policy.seed_index]
-
-    @jax.jit
-    def rollout(key):
-        env_state, obs = env.reset(key)
-
-        def body(carry, _):
-            env_state, obs, total, alive = carry
-            qpos = positions(env_state.inner)[0]
-            env_state, step = env.step(env_state, policy.act(obs))
-            total, alive_after = eval_tally(total, alive, step)
-            return (env_state, step.obs, total, alive_after), (qpos, alive[0])
-
-        zeros, alive = jnp.zeros((episodes,)), jnp.ones((episodes,), bool)
-        (_, _, total, _), (qpos, running) = jax.lax.scan(body, (env_state, obs, zeros, alive), None,
-                                                          env.episode_length)
-        return total, qpos, running
-
-    total, qpos, running = jax.device_get(rollout(key))
+    first = lambda env_state, alive: (positions(env_state.inner)[0], alive[0])  # noqa: E731  (episode 0)
+    rollout = jax.jit(lambda k: episode_returns(env, lambda obs, t: policy.act(obs), k, observe=first))
+    total, (qpos, running) = jax.device_get(rollout(key))
     model = upstream_model(env.env)
     return total, qpos[running], model, float(getattr(env.env, "dt", model.opt.timestep)) * env.action_repeat
 

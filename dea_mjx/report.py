@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -94,15 +95,17 @@ def label_variants(runs: list[dict]) -> None:
             run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
 
 
+@functools.cache
+def profile_preset(profile: str) -> dict:
+    """What ``configs/profile/<profile>.yaml`` sets ({} for none, or one not found)."""
+    path = CONFIG_DIR / "profile" / f"{profile}.yaml"
+    return (yaml.safe_load(path.read_text()) or {}) if profile and path.exists() else {}
+
+
 def by_profile(run: dict, key: str) -> bool:
     """Whether the run's value of a switch is what its profile (or, with none, the default)
     sets: then the label's ``profile=`` says it already."""
-    profile = run["cfg"].get("profile") or ""
-    preset = {}
-    if profile:
-        path = CONFIG_DIR / "profile" / f"{profile}.yaml"
-        preset = (yaml.safe_load(path.read_text()) or {}) if path.exists() else {}
-    want = preset.get(key, DEFAULTS[key])
+    want = profile_preset(run["cfg"].get("profile") or "").get(key, DEFAULTS[key])
     return str(run["cfg"].get(key, DEFAULTS[key])) == str(want)
 
 

@@ -103,21 +103,23 @@ def make_mjx_train(cfg, env, eval_env, axis_name: str | None = None) -> MjxTrain
     return MjxTrain(init=init, chunk=chunk, evaluate=make_evaluate(core.greedy, eval_env), core=core)
 
 
-def episode_returns(eval_env, act, key) -> jax.Array:
+def episode_returns(eval_env, act, key, observe=None):
     """One episode per env of ``eval_env`` from the reset ``key`` gives, acting with
-    ``act(obs, t) -> action`` at step t: each episode's return [E] (jittable)."""
+    ``act(obs, t) -> action`` at step t: (each episode's return [E], what ``observe(env_state,
+    alive)`` saw before each step, stacked over the steps; None without it). Jittable."""
     env_state, obs = eval_env.reset(key)
 
     def body(carry, t):
         env_state, obs, total, alive = carry
+        seen = None if observe is None else observe(env_state, alive)
         env_state, step = eval_env.step(env_state, act(obs, t))
         total, alive = eval_tally(total, alive, step)
-        return (env_state, step.obs, total, alive), None
+        return (env_state, step.obs, total, alive), seen
 
     zeros = jnp.zeros((eval_env.num_envs,))
     alive = jnp.ones((eval_env.num_envs,), bool)
-    (_, _, total, _), _ = jax.lax.scan(body, (env_state, obs, zeros, alive), jnp.arange(eval_env.episode_length))
-    return total
+    (_, _, total, _), seen = jax.lax.scan(body, (env_state, obs, zeros, alive), jnp.arange(eval_env.episode_length))
+    return total, seen
 
 
 def make_evaluate(greedy, eval_env):
@@ -126,7 +128,7 @@ def make_evaluate(greedy, eval_env):
 
     def evaluate(state, key):
         params, stats = state.learner.actor_params, state.obs_stats
-        return jnp.mean(episode_returns(eval_env, lambda obs, t: greedy(params, stats, obs), key))
+        return jnp.mean(episode_returns(eval_env, lambda obs, t: greedy(params, stats, obs), key)[0])
 
     return evaluate
 
