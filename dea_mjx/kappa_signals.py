@@ -47,7 +47,7 @@ def open_run(run_dir: Path):
         cfg, driver, ckpt, steps = open_state(run_dir)
     except RunError as err:
         raise SystemExit(f"error: {err}") from None
-    if not isinstance(driver.learner().rule, KappaState):
+    if not isinstance(driver.run_state().learner.rule, KappaState):
         ckpt.close()
         raise SystemExit(f"error: {run_dir} is a {cfg.algo} run; κ̄ and κ exist only in dea runs")
     return cfg, driver, ckpt, steps
@@ -128,7 +128,7 @@ def train_on(cfg, driver, ckpt, step: int, vector_steps: int, every: int) -> lis
     print("| env steps | seed | ρ̄ | ρ | Adam step of ρ̄ (m/√v) | of ρ | scale memory | atanh κ̄ + atanh κ |")
     print("|---|---|---|---|---|---|---|---|")
     while True:
-        new = adam_rows(cfg, driver.learner(), iteration * cfg.parallel_envs)
+        new = adam_rows(cfg, driver.run_state().learner, iteration * cfg.parallel_envs)
         rows += new
         for r in new:
             print(ADAM_ROW.format(**r), flush=True)

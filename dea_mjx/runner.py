@@ -156,7 +156,7 @@ def train(cfg: Config) -> dict:
         ckpt.close()
         if driver is not None:
             driver.close()
-    save_params(out, driver.learner())
+    save_params(out, driver.run_state().learner)
     save_policy(out, driver.run_state())
     stats = jax.devices()[0].memory_stats() or {}
     summary |= {"out_dir": str(out), "backend": backend.name, "device": jax.devices()[0].device_kind,
@@ -198,7 +198,7 @@ def _loop(cfg: Config, driver, logger, ckpt, stop, meta: dict | None, out: Path,
         if learning and first_learning_log is None:
             first_learning_log = time.time() - started
         meta = meta | {"iteration": end, "env_steps": end * E, "elapsed": record["time/elapsed"]}
-        reliability.check_finite(metrics, driver.learner(), end * E, ckpt.latest())
+        reliability.check_finite(metrics, driver.run_state().learner, end * E, ckpt.latest())
         if final or stop.requested or reliability.due(cfg.checkpoint_every, before, end * E):
             driver.save(ckpt, end * E, meta)
         if stop.requested and not final:

@@ -210,9 +210,6 @@ class HostDriver:
         self.returns = np.asarray(host["returns"]).reshape(self.S, self.E)
         return meta
 
-    def learner(self):
-        return self.state.learner
-
     def run_state(self):
         return self.state
 

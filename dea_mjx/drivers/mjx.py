@@ -182,9 +182,6 @@ class MjxDriver:
         self.state, meta, _ = ckpt.restore(step, self.state)
         return meta
 
-    def learner(self):
-        return self.spread.first_device(self.state).learner
-
     def run_state(self):
         """Every seed's state as the run holds it (the replicated view under data parallel)."""
         return self.spread.first_device(self.state)
