@@ -46,7 +46,7 @@ class ConfigError(ValueError):
 
 
 REGIMES = ("interactive", "sample_efficient", "massive")
-PROFILES = ("brax",)
+PROFILES = ("none", "brax")
 
 
 def key(default, meaning: str, *, choices: tuple | Callable[[], tuple] | None = None,
@@ -77,7 +77,8 @@ class Config:
     regime: str = key("", "preset: interactive | sample_efficient | massive (configs/regime/)",
                       choices=REGIMES, program=False)
     profile: str = key("", "learner profile on top of the regime: brax = Brax SAC's choices for every "
-                           "switch below (configs/profile/)", choices=PROFILES, program=False)
+                           "switch below, none = the defaults (the paper's reading); empty = the regime's "
+                           "(massive: brax) (configs/profile/)", choices=PROFILES, program=False)
     # Scale.
     parallel_envs: int = key(2, "envs per seed (mjx: one batched program; host: CPU MuJoCo envs)")
     seeds: int = key(1, "independent seeds trained together (vmapped)")
@@ -294,11 +295,15 @@ def load_config(args: list[str] | None = None, base: dict | None = None) -> Conf
         overrides = _resume_base(overrides)
     regime = _scale_regime(overrides)
     overrides["regime"] = regime
-    algo, profile = overrides.get("algo", Config.algo), overrides.get("profile", Config.profile)
+    algo = overrides.get("algo", Config.algo)
     layers = [OmegaConf.structured(Config)]
     try:
+        preset = _load_preset("regime", str(regime), REGIMES) if regime else {}
+        # A regime may name the profile it learns best with (massive: brax); the command
+        # line's wins, profile=none included.
+        profile = overrides.get("profile") or preset.get("profile", Config.profile)
         if regime:
-            layers.append(_load_preset("regime", str(regime), REGIMES))
+            layers.append(preset)
         if profile:
             layers.append(_load_preset("profile", str(profile), PROFILES))
         layers.append(_load_preset("algo", str(algo), tuple(RULES), optional=True))

@@ -87,7 +87,7 @@ def label_variants(runs: list[dict]) -> None:
             groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
     for members in groups.values():
         # A key missing from an older run's config.yaml meant the schema's default then.
-        value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)))  # noqa: E731
+        value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)), run["cfg"])  # noqa: E731
         differ = [k for k in VARIANT_KEYS if len({value(m, k) for m in members}) > 1
                   and not (k in SWITCHES and all(by_profile(m, k) for m in members))]
         for run in members:
@@ -109,8 +109,12 @@ def by_profile(run: dict, key: str) -> bool:
     return str(run["cfg"].get(key, DEFAULTS[key])) == str(want)
 
 
-def shown(key: str, value) -> str:
-    """A variant key's value as a label shows it (a null or an empty text as what it means)."""
+def shown(key: str, value, cfg: dict | None = None) -> str:
+    """A variant key's value as a label shows it (a null or an empty text as what it means; a
+    null H_target as the −scale · dim(A) the run's ``target_entropy_scale`` makes of it)."""
+    if key == "target_entropy" and value is None:
+        scale = float((cfg or {}).get("target_entropy_scale", DEFAULTS["target_entropy_scale"]))
+        return NULL_MEANS[key] if scale == 1.0 else f"-{scale:g}·dim(A)"
     if value is None or value == "":
         return NULL_MEANS.get(key, "None")
     return str(value)

@@ -47,6 +47,24 @@ def test_the_headline_command_is_a_real_massive_run():
     assert load_config(["env=Hopper-v5", "backend=mjx", "parallel_envs=1024"]).regime == "massive"  # its port
 
 
+def test_the_massive_regime_learns_with_brax_sacs_switches_and_profile_none_undoes_them():
+    from dea_mjx.config import DEFAULTS, SWITCHES, load_config
+    import yaml
+    from pathlib import Path
+
+    brax = yaml.safe_load((Path(__file__).parents[1] / "configs/profile/brax.yaml").read_text())
+    massive = load_config(["env=ant", "parallel_envs=1024"])
+    assert massive.profile == "brax" and {k: getattr(massive, k) for k in brax} == brax
+    ours = load_config(["env=ant", "parallel_envs=1024", "profile=none"])
+    assert ours.profile == "none" and all(getattr(ours, k) == DEFAULTS[k] for k in SWITCHES)
+    assert ours.batch_size == massive.batch_size == 512  # the regime's sizes either way
+    # one switch set back on the command line, the others the regime's profile's
+    one = load_config(["env=ant", "regime=massive", "target_entropy_scale=1.0"])
+    assert one.target_entropy_scale == 1.0 and one.policy_std == brax["policy_std"]
+    faithful = load_config(["env=Hopper-v5", "regime=sample_efficient"])
+    assert faithful.profile == "" and all(getattr(faithful, k) == DEFAULTS[k] for k in SWITCHES)
+
+
 def test_header_says_what_runs_and_warns_on_tiny_or_cpu_sized_runs():
     from dea_mjx import parallel
     from dea_mjx.backends import BACKENDS

@@ -145,7 +145,7 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
     (["kappa_bar_init=1.5"], "kappa_bar_init must lie in (-1, 1)"),
     (["env=ant", "env_workers=4"], "env_workers=4 spreads envs over processes, but env=ant runs on the mjx backend"),
     (["kappa_critics=later"], "unknown kappa_critics 'later'; choose one of: updated, pre_update"),
-    (["profile=cleanrl"], "unknown profile 'cleanrl'; choose one of: brax"),
+    (["profile=cleanrl"], "unknown profile 'cleanrl'; choose one of: none, brax"),
     (["truncation=drop"], "unknown truncation 'drop'; choose one of: bootstrap, mask"),
     (["env=Hopper-v5", "eval_workers=-1"], "eval_workers must be >= 0, got -1"),
     (["batch_size=abc"], "bad value for batch_size"),

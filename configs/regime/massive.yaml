@@ -13,3 +13,7 @@ normalize_obs: true
 critic_layer_norm: true
 eval_every: 250000
 log_every: 50000
+# Brax SAC's choice for every switch where SAC implementations differ (configs/profile/brax.yaml):
+# in this regime both our SAC rule and DEA learned more with them than with the paper's reading
+# (docs/results.md, massive mode, ant). profile=none sets the switches back to the defaults.
+profile: brax

@@ -1,31 +1,33 @@
 # The massive-mode study (GPU): ours (DEA, REDQ at N = 10; SAC at N = 2) beside the Brax SAC
 # peer at the same envs, updates per vector step and batch. Each cell fits one call of ~9 min
 # on an H100/H200 (cost_s: whole-cell seconds, compile included; replaced by measured ones).
+# The massive preset now learns with profile=brax; the cells made before it say profile=none
+# (our, the paper's, switches), as they ran.
 name: massive
 cells:
-  - {task: ant, algo: dea, regime: massive, seeds: 5, steps: 3000000, cost_s: 200}
+  - {task: ant, algo: dea, regime: massive, seeds: 5, steps: 3000000, cost_s: 200, extra: [profile=none]}
   - {task: ant, algo: sac, regime: massive, seeds: 5, steps: 3000000, cost_s: 150,
-     extra: [ensemble_size=2]}
-  - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200}
+     extra: [profile=none, ensemble_size=2]}
+  - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200, extra: [profile=none]}
   # Brax SAC set like our massive preset (dea_mjx/peer.py: like_ours), 3M steps per seed.
   - {task: ant, algo: brax-sac, seeds: 5, steps: 3000000, cost_s: 450}
   # Brax SAC's target entropy, -|A|/2 (-4 on ant), in ours (SAC's and the paper's is -|A|):
   # the one learner setting of the pair above that is known to differ.
   - {task: ant, algo: sac, name: sac-entropy-half, regime: massive, seeds: 5, steps: 3000000,
-     cost_s: 100, extra: [ensemble_size=2, target_entropy=-4]}
+     cost_s: 100, extra: [profile=none, ensemble_size=2, target_entropy=-4]}
   - {task: ant, algo: dea, name: dea-entropy-half, regime: massive, seeds: 5, steps: 3000000,
-     cost_s: 130, extra: [target_entropy=-4]}
+     cost_s: 130, extra: [profile=none, target_entropy=-4]}
   # bf16 matmul operands (float32 accumulation and parameters): its speed beside its effect on
   # learning, against ant/dea above (an option that changes the numerics, off by default).
   - {task: ant, algo: dea, name: dea-bf16, regime: massive, seeds: 5, steps: 3000000,
-     cost_s: 130, extra: [matmul_dtype=bfloat16]}
+     cost_s: 130, extra: [profile=none, matmul_dtype=bfloat16]}
   # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8.
   - {task: cheetah-run, algo: dea, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [parallel_envs=128]}
+     extra: [profile=none, parallel_envs=128]}
   - {task: cheetah-run, algo: sac, regime: massive, seeds: 5, steps: 2000000, cost_s: 450,
-     extra: [parallel_envs=128, ensemble_size=2]}
+     extra: [profile=none, parallel_envs=128, ensemble_size=2]}
   - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [parallel_envs=128]}
+     extra: [profile=none, parallel_envs=128]}
   # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3),
   # scored as ours are: the deterministic policy on 10 episodes per seed (dea_mjx.peer; the
   # cut attempt scored Brax's default way, the stochastic policy on 128 envs, is kept apart as
@@ -35,7 +37,8 @@ cells:
   # Our SAC rule with profile=brax (every switch where our learner and Brax's differ set to
   # Brax's: tests/test_peer.py) at the peer's settings: on ant our massive preset's, which the
   # peer's ant cell uses too; on cheetah-run Playground's preset (lr 1e-3 for actor and critics,
-  # Brax's fixed 3e-4 for alpha, a 1M-row replay). Level with the peer, or the gap is named.
+  # Brax's fixed 3e-4 for alpha; the SAC cell below ran with our 1M-row replay, the DEA cell has
+# the preset's 4M rows, which hold all of a 2M-step run). Level with the peer, or the gap is named.
   - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
      extra: [ensemble_size=2, profile=brax]}
   - {task: cheetah-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
@@ -44,4 +47,12 @@ cells:
   - {task: ant, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
      extra: [profile=brax]}
   - {task: cheetah-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 290, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001]}
+     cost_s: 290, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  # A third task for the massive preset's choice: Playground's walker-run at its SAC preset's
+  # shape (as cheetah-run above), the peer with that preset, ours with the massive preset
+  # (profile=brax) at the preset's lr 1e-3 and replay.
+  - {task: walker-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
+  - {task: walker-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 300, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: walker-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}

@@ -11,4 +11,4 @@ cells:
   - {task: hopper, algo: brax-sac, seeds: 5, steps: 200000, cost_s: 1500,
      extra: {num_envs: 16, grad_updates_per_step: 2, batch_size: 256}}
   - {task: hopper, algo: sac, regime: massive, seeds: 5, steps: 200000, cost_s: 1100,
-     extra: [ensemble_size=2, parallel_envs=16, updates_per_step=2, batch_size=256]}
+     extra: [profile=none, ensemble_size=2, parallel_envs=16, updates_per_step=2, batch_size=256]}
