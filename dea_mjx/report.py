@@ -90,6 +90,8 @@ def label_variants(runs: list[dict]) -> None:
         value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)), run["cfg"])  # noqa: E731
         differ = [k for k in VARIANT_KEYS if len({value(m, k) for m in members}) > 1
                   and not (k in SWITCHES and all(by_profile(m, k) for m in members))]
+        if "target_entropy" in differ:  # H_target's label says the scale it was made of
+            differ = [k for k in differ if k != "target_entropy_scale"]
         for run in members:
             extra = ", ".join(f"{SHORT.get(k, k)}={value(run, k)}" for k in differ)
             run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
@@ -269,8 +271,8 @@ def markdown(table: list[dict], ranks: dict) -> str:
 def plot(runs: list[dict], out: Path) -> list[Path]:
     """One figure per env: eval return, κ̄ and κ per run and seed, atanh κ̄ + atanh κ (under
     Adam both follow one sign signal with opposite signs, so the sum stays near its start),
-    and the ensemble disagreement. One colour per run in every panel and one legend for the
-    figure, below the panels."""
+    and the ensemble disagreement (the κ panels only where a run learns them). One colour per
+    run in every panel and one legend for the figure, below the panels."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -283,40 +285,37 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         palette = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors
         colors = dict(zip(labels, palette * 2))
         videos = [v for v in (policy_video(r["dir"]) for r in env_runs) if v is not None][:1]
+        kappa = any(learns_kappa(r) for r in env_runs)
+        panels, width = (4, 20) if kappa else (2, 11)
         if videos:  # a row of frames of the first run's played-back policy under the curves
-            fig = plt.figure(figsize=(20, 9.4), layout="constrained")
+            fig = plt.figure(figsize=(max(width, 14), 9.4), layout="constrained")
             top, bottom = fig.subfigures(2, 1, height_ratios=[5.4, 4.0])
-            axes = top.subplots(1, 4)
+            axes = top.subplots(1, panels)
             show_frames(bottom, videos[0])
         else:
-            fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), layout="constrained")
+            fig, axes = plt.subplots(1, panels, figsize=(width, 5.4), layout="constrained")
+        returns, spread = axes[0], axes[-1]
         for label in labels:
             members = [r for r in env_runs if r["label"] == label]
             color, style = colors[label], LINESTYLES.get(members[0]["cfg"]["algo"], "-")
             for steps, values in pooled(members, "eval/return"):
-                axes[0].plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
+                returns.plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
                 if values.shape[1] > 1:  # a band only where there is a spread to show
-                    axes[0].fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
+                    returns.fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=color, alpha=0.15)
             for steps, values in pooled(members, "ensemble/disagreement"):
-                axes[3].plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
+                spread.plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
             for run in members:
-                if learns_kappa(run):
+                if kappa and learns_kappa(run):
                     _plot_kappa(axes[1], axes[2], run, color)
-        axes[0].set(title=f"{env}: eval return (seed mean, min-max)",
-                    xlabel="env steps", ylabel="return")
-        axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ")
-        axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
-        axes[3].set(title="ensemble disagreement δ (seed mean)", xlabel="env steps",
-                    ylabel="mean |Q_i − Q_j|")
+        returns.set(title=f"{env}: eval return (seed mean, min-max)", xlabel="env steps", ylabel="return")
+        if kappa:
+            axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ")
+            axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
+        spread.set(title="ensemble disagreement δ (seed mean)", xlabel="env steps", ylabel="mean |Q_i − Q_j|")
         steps_ticks = plt.FuncFormatter(lambda x, _: f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1e3:g}k")
         for ax in axes:
             ax.grid(alpha=0.3)
             ax.xaxis.set_major_formatter(steps_ticks)
-        if not any(learns_kappa(r) for r in env_runs):
-            for ax in axes[1:3]:
-                ax.cla()
-                ax.set_axis_off()
-                ax.text(0.5, 0.5, "no run here learns κ̄ and κ", ha="center", va="center", transform=ax.transAxes)
         seeds, run_count = defaultdict(int), defaultdict(int)  # a label's seeds over all its runs
         for run in env_runs:
             seeds[run["label"]] += run["cfg"]["seeds"]

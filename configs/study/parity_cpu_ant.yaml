@@ -1,0 +1,11 @@
+# Peer parity at the GPU cells' own shape, on a 2-core CPU: Brax's ant (MJX), 1024 envs,
+# U = 8, batch 512, 3M env steps, the massive learner otherwise (N = 2, LayerNorm critic, obs
+# normalisation, Adam 3e-4, 8192 warm-up steps, 1M-row replay): the massive study's
+# ant/sac-brax-profile and ant/brax-sac cells with 3 seeds, slower but the same arithmetic, so
+# the question whether profile=brax closes the ant gap does not wait for a GPU.
+# cost_s: whole-cell seconds on a 2-core CPU.
+name: parity_cpu_ant
+cells:
+  - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 3, steps: 3000000, cost_s: 1700,
+     extra: [ensemble_size=2, profile=brax]}
+  - {task: ant, algo: brax-sac, seeds: 3, steps: 3000000, cost_s: 1900}
