@@ -287,13 +287,17 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         videos = [v for v in (policy_video(r["dir"]) for r in env_runs) if v is not None][:1]
         kappa = any(learns_kappa(r) for r in env_runs)
         panels, width = (4, 20) if kappa else (2, 11)
+        width = max(width, 14) if videos else width
+        names = legend_names(env_runs, labels)
+        columns, legend_rows, width = legend_shape([names[k] for k in labels], width)
+        grow = 0.3 * max(0, legend_rows - 3)  # room under the panels for a tall legend
         if videos:  # a row of frames of the first run's played-back policy under the curves
-            fig = plt.figure(figsize=(max(width, 14), 9.4), layout="constrained")
-            top, bottom = fig.subfigures(2, 1, height_ratios=[5.4, 4.0])
+            fig = plt.figure(figsize=(width, 9.4 + grow), layout="constrained")
+            top, bottom = fig.subfigures(2, 1, height_ratios=[5.4 + grow, 4.0])
             axes = top.subplots(1, panels)
             show_frames(bottom, videos[0])
         else:
-            fig, axes = plt.subplots(1, panels, figsize=(width, 5.4), layout="constrained")
+            fig, axes = plt.subplots(1, panels, figsize=(width, 5.4 + grow), layout="constrained")
         returns, spread = axes[0], axes[-1]
         for label in labels:
             members = [r for r in env_runs if r["label"] == label]
@@ -305,7 +309,7 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
             for steps, values in pooled(members, "ensemble/disagreement"):
                 spread.plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
             for run in members:
-                if kappa and learns_kappa(run):
+                if learns_kappa(run):
                     _plot_kappa(axes[1], axes[2], run, color)
         returns.set(title=f"{env}: eval return (seed mean, min-max)", xlabel="env steps", ylabel="return")
         if kappa:
@@ -316,20 +320,34 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         for ax in axes:
             ax.grid(alpha=0.3)
             ax.xaxis.set_major_formatter(steps_ticks)
-        seeds, run_count = defaultdict(int), defaultdict(int)  # a label's seeds over all its runs
-        for run in env_runs:
-            seeds[run["label"]] += run["cfg"]["seeds"]
-            run_count[run["label"]] += 1
         styles = {r["label"]: LINESTYLES.get(r["cfg"]["algo"], "-") for r in env_runs}
         handles = [plt.Line2D([], [], color=colors[k], lw=2, ls=styles[k]) for k in labels]
-        names = [f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)}"
-                 f"{f' in {run_count[k]} runs' if run_count[k] > 1 else ''})" for k in labels]
-        fig.legend(handles, names, loc="outside lower center", ncol=min(len(labels), 3), frameon=False)
+        fig.legend(handles, [names[k] for k in labels], loc="outside lower center", ncol=columns, frameon=False)
         path = out / f"{env}.png"
         fig.savefig(path, dpi=90)
         plt.close(fig)
         written.append(path)
     return written
+
+
+def legend_names(runs: list[dict], labels: list[str]) -> dict[str, str]:
+    """Each label as the legend names it: with its seeds over all its runs."""
+    seeds, run_count = defaultdict(int), defaultdict(int)
+    for run in runs:
+        seeds[run["label"]] += run["cfg"]["seeds"]
+        run_count[run["label"]] += 1
+    return {k: f"{k} ({seeds[k]} seed{'s' * (seeds[k] > 1)}"
+               f"{f' in {run_count[k]} runs' if run_count[k] > 1 else ''})" for k in labels}
+
+
+def legend_shape(names: list[str], width_in: float) -> tuple[int, int, float]:
+    """(columns, rows, figure width) of a legend of ``names`` under a figure at least
+    ``width_in`` inches wide: at most three columns, as many as the longest name lets fit
+    (about 0.075 inch a character at the legend's 10 points, plus the line sample), the figure
+    widened where even one does not."""
+    column_in = 0.075 * max(map(len, names)) + 0.8
+    columns = max(1, min(len(names), 3, int(width_in // column_in)))
+    return columns, -(-len(names) // columns), max(width_in, column_in)
 
 
 def pooled(runs: list[dict], key: str) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -213,3 +213,10 @@ def test_a_rows_wall_seconds_are_all_its_seeds_and_a_cpu_is_named(report, tmp_pa
     assert rows["brax-sac"]["wall_s"] == 180.0 and rows["brax-sac"]["seeds"] == 3
     assert rows["dea"]["wall_s"] == 30.0  # five seeds vmapped in one run
     assert rows["dea"]["card"] == "cpu (Some CPU, 2 cores)"
+
+
+def test_a_legend_of_long_labels_takes_one_column_and_widens_the_figure_to_hold_it():
+    short = report_module.legend_shape(["dea (5 seeds)", "sac (5 seeds)", "redq (5 seeds)", "brax-sac"], 20)
+    assert short == (3, 2, 20)
+    columns, rows, width = report_module.legend_shape(["x" * 160, "y" * 40], 11)
+    assert (columns, rows) == (1, 2) and width >= 0.075 * 160  # the longest name fits in one line

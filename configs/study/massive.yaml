@@ -38,7 +38,7 @@ cells:
   # Brax's: tests/test_peer.py) at the peer's settings: on ant our massive preset's, which the
   # peer's ant cell uses too; on cheetah-run Playground's preset (lr 1e-3 for actor and critics,
   # Brax's fixed 3e-4 for alpha; the SAC cell below ran with our 1M-row replay, the DEA cell has
-# the preset's 4M rows, which hold all of a 2M-step run). Level with the peer, or the gap is named.
+  # the preset's 4M rows, which hold all of a 2M-step run). Level with the peer, or the gap is named.
   - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
      extra: [ensemble_size=2, profile=brax]}
   - {task: cheetah-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
