@@ -429,6 +429,17 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
     return taken
 
 
+def pick(cells: list[dict], labels: list[str]) -> list[dict]:
+    """The cells ``--only`` names, in the order it names them: a call's budget goes to the
+    first-named first (the study file's order puts a peer's long cell before ours)."""
+    by_label = {f"{c['task']}/{c['name']}": c for c in cells}
+    unknown = [label for label in labels if label not in by_label]
+    if unknown:
+        raise SystemExit(f"study: --only names {', '.join(unknown)}, not cells of this study "
+                         f"(its cells: {', '.join(by_label)})")
+    return [by_label[label] for label in dict.fromkeys(labels)]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study")
@@ -437,7 +448,7 @@ def main(argv=None) -> int:
     parser.add_argument("--all", action="store_true", help="run cells while the budget lasts")
     parser.add_argument("--budget", type=float, default=540.0, help="seconds this call may take")
     parser.add_argument("--out", type=Path, help="results root (default docs/results/<study>)")
-    parser.add_argument("--only", default="", help="comma list of task/name cells to consider")
+    parser.add_argument("--only", default="", help="comma list of task/name cells to consider, run in this order")
     parser.add_argument("--tar", type=Path, help="pack the cells into this file after every cell")
     parser.add_argument("--import", dest="src", type=Path,
                         help="take the cells of another results root or a --tar into this study's")
@@ -445,8 +456,7 @@ def main(argv=None) -> int:
     name, cells = load_study(args.study)
     out = args.out or ROOT / "docs" / "results" / name
     if args.only:
-        wanted = set(args.only.split(","))
-        cells = [c for c in cells if f"{c['task']}/{c['name']}" in wanted]
+        cells = pick(cells, args.only.split(","))
     for cell in cells:  # an attempt a killed study left is settled before anything reads the cells
         recover(out, cell)
     if args.src:
@@ -454,7 +464,8 @@ def main(argv=None) -> int:
     if args.list or args.src or not (args.next or args.all):
         for cell in cells:
             now = "running" if busy(out, cell) else state(out, cell)
-            print(f"{now:8} {cell['task']}/{cell['name']:<14} seeds={cell['seeds']} "
+            label = f"{cell['task']}/{cell['name']}"
+            print(f"{now:8} {label:<34} seeds={cell['seeds']} "
                   f"steps={cell['steps']:,} ~{estimate(out, cell):.0f} s")
         return 0
     deadline = time.time() + args.budget

@@ -298,3 +298,17 @@ def test_cells_run_elsewhere_are_imported_where_they_add_and_pointed_at_their_ne
     assert study.state(out, dea) == "todo"
     with pytest.raises(SystemExit, match="neither a results folder nor a tar"):
         study.main([str(spec), "--out", str(out), "--import", str(tmp_path / "nothing.tgz")])
+
+
+def test_only_runs_the_cells_it_names_in_its_order_and_refuses_a_name_the_study_lacks(tmp_path, capsys):
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(json.dumps({"name": "tiny", "cells": [
+        {"task": "cartpole-balance", "algo": algo, "seeds": 1, "steps": 96} for algo in ("dea", "sac", "redq")]}))
+    cells = study.load_study(str(spec))[1]
+    picked = study.pick(cells, ["cartpole-balance/redq", "cartpole-balance/dea", "cartpole-balance/redq"])
+    assert [c["name"] for c in picked] == ["redq", "dea"]
+    study.main([str(spec), "--out", str(tmp_path / "r"), "--list", "--only", "cartpole-balance/sac,cartpole-balance/dea"])
+    listed = [line.split()[1] for line in capsys.readouterr().out.splitlines()]
+    assert listed == ["cartpole-balance/sac", "cartpole-balance/dea"]
+    with pytest.raises(SystemExit, match="--only names cartpole-balance/td3, not cells of this study"):
+        study.main([str(spec), "--out", str(tmp_path / "r"), "--list", "--only", "cartpole-balance/td3"])

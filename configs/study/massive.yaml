@@ -56,3 +56,10 @@ cells:
      cost_s: 300, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  # REDQ (N = 10, M = 2) with the massive preset as it now is, beside DEA and the SAC rule above.
+  - {task: ant, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
+     extra: [profile=brax]}
+  - {task: cheetah-run, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: walker-run, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
