@@ -87,6 +87,9 @@ class Config:
     warmup_steps: int = key(5_000, "env steps per seed before learning (see warmup_actions)", program=False)
     updates_per_step: int = key(1, "gradient updates per vector env step (the paper's UTD at 1 env)")
     batch_size: int = key(256, "minibatch size of each gradient update")
+    update_unroll: int = key(1, "the U updates of a vector step run as a loop (1) or unrolled this many to "
+                                "an iteration (>= U: straight-line code, no loop; the same updates, a "
+                                "longer compile)")
     buffer_size: int = key(1_000_000, "replay rows per seed")
     replay: str = key("uniform", "replay kind (dea_mjx/replay.py)", choices=_names(REPLAYS))
     # The learner (see dea_mjx/learner.py).
@@ -347,7 +350,7 @@ def validate(cfg: Config) -> None:
     except TaskError as err:
         raise ConfigError(str(err)) from None
     for name in ("parallel_envs", "seeds", "total_steps", "updates_per_step", "batch_size",
-                 "buffer_size", "eval_episodes", "log_every", "keep", "policy_delay"):
+                 "buffer_size", "eval_episodes", "log_every", "keep", "policy_delay", "update_unroll"):
         value = getattr(cfg, name)
         _require(value > 0, f"{name} must be a positive integer, got {value}")
     for name in ("warmup_steps", "eval_every", "checkpoint_every", "episode_length",

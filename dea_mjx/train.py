@@ -137,7 +137,10 @@ def make_core(cfg, obs_size: int, action_size: int, axis_name: str | None = None
         shapes = jax.eval_shape(lambda s, xs: learner.update(s, *xs)[1], state.learner,
                                 jax.tree.map(lambda x: x[0], (batches, keys)))
         zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
-        (learner_state, sums), td = jax.lax.scan(one_update, (state.learner, zeros), (batches, keys))
+        # ``update_unroll``: on a GPU each iteration of a loop copies its predicate to the host and
+        # waits for it; unrolled, the U updates are one straight-line program.
+        (learner_state, sums), td = jax.lax.scan(one_update, (state.learner, zeros), (batches, keys),
+                                                 unroll=cfg.update_unroll if cfg.update_unroll < updates else True)
         metrics = jax.tree.map(lambda x: x / updates, sums)
         replay_state = state.replay
         if replay.uses_td:

@@ -224,3 +224,24 @@ def test_the_last_evaluation_happens_once_when_the_cadence_does_not_divide_the_r
     train(tiny(tmp_path, "total_steps=250", "eval_every=120"))
     evaluated = [r["env_steps"] for r in read_metrics(tmp_path / "metrics.jsonl") if "eval/return" in r]
     assert evaluated == [120, 250]
+
+
+def test_unrolled_updates_learn_what_the_loop_learns(tmp_path):
+    # update_unroll changes the program's shape (a loop of U updates, a loop of k at a time, or
+    # straight-line code), not the updates. The networks' metrics come out equal; XLA fuses the
+    # κ steps' reductions differently, so κ agrees to rounding, and its losses, quotients by a
+    # disagreement that starts near zero, to 1%.
+    rows = {}
+    for unroll in (1, 2, 3):
+        train(tiny(tmp_path / str(unroll), "updates_per_step=3", f"update_unroll={unroll}"))
+        rows[unroll] = learner_rows(tmp_path / str(unroll) / "metrics.jsonl")
+    for unroll in (2, 3):
+        assert len(rows[unroll]) == len(rows[1]) and "kappa/bar" in rows[1][-1]
+        for loop, unrolled in zip(rows[1], rows[unroll]):
+            assert loop.keys() == unrolled.keys()
+            for key, value in loop.items():
+                if not key.startswith("kappa/"):
+                    assert unrolled[key] == value, (unroll, key)
+                else:
+                    rtol = 1e-2 if key.endswith("_loss") else 1e-5
+                    np.testing.assert_allclose(unrolled[key], value, rtol=rtol, atol=1e-6, err_msg=(unroll, key))

@@ -189,6 +189,35 @@ def mode_dtype(args, s: Sizes, emit) -> None:
             emit(*rows)
 
 
+def mode_unroll(args, s: Sizes, emit) -> None:
+    """``update_unroll=1`` (the U updates a loop) beside ``update_unroll=U`` (straight-line),
+    interleaved: the faithful N = 10, UTD 20 update at 1 and 10 seeds, and with ``--envs`` the
+    massive preset's DEA chunk. Each row keeps its compile time: unrolling trades it for speed."""
+    steps_per_call = 10 if s.quick else 50
+    for seeds in (1, 2) if s.quick else (1, 10):
+        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"update_unroll={unroll}",))
+                   for unroll in (1, 20)]
+        emit(*unroll_rows(callers, max(s.repeats, 5), 20 * steps_per_call, (1, 20)))
+    for name in s.envs if args.envs else []:
+        for n in s.parallel:
+            iterations = max(s.iters // 4, 2)
+            callers = [massive_call(name, n, iterations, ("regime=massive", f"update_unroll={unroll}", *args.set))[:2]
+                       for unroll in (1, 8)]
+            rows = unroll_rows(callers, s.repeats, iterations * callers[0][1]["updates_per_step"], (1, 8))
+            for row in rows:
+                row["env_steps_per_s"] = n * iterations / row["chunk_s"]
+            emit(*rows)
+
+
+def unroll_rows(callers: list, repeats: int, updates_per_call: int, unrolls: tuple[int, int]) -> list[dict]:
+    """The two callers' rows timed interleaved, the unrolled one with its speed-up."""
+    timings = interleaved([call for call, _ in callers], repeats)
+    rows = [with_rates(row | {"update_unroll": unroll}, first, times, updates_per_call)
+            for (_, row), (first, times), unroll in zip(callers, timings, unrolls)]
+    rows[1]["unrolled_over_loop"] = rows[1]["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
+    return rows
+
+
 def mode_loop(args, s: Sizes, emit) -> None:
     """The host path as trained, real envs: where a vector step goes."""
     for name in (args.envs or "cheetah-run").split(","):
@@ -231,7 +260,7 @@ MODES: dict[str, Callable] = {
     "massive": mode_massive, "peer": mode_peer, "pair": mode_pair, "preset": mode_preset,
     "compile": mode_compile, "replay": mode_replay, "sbx": mode_sbx, "members": mode_members,
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
-    "launches": mode_launches,
+    "launches": mode_launches, "unroll": mode_unroll,
 }
 
 
