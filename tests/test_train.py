@@ -228,9 +228,9 @@ def test_the_last_evaluation_happens_once_when_the_cadence_does_not_divide_the_r
 
 def test_unrolled_updates_learn_what_the_loop_learns(tmp_path):
     # update_unroll changes the program's shape (a loop of U updates, a loop of k at a time, or
-    # straight-line code), not the updates. The networks' metrics come out equal; XLA fuses the
-    # κ steps' reductions differently, so κ agrees to rounding, and its losses, quotients by a
-    # disagreement that starts near zero, to 1%.
+    # straight-line code), not the updates; XLA may fuse the unrolled reductions differently, so
+    # they agree to float32 rounding, and the κ losses, quotients by a disagreement that starts
+    # near zero, to 1%.
     rows = {}
     for unroll in (1, 2, 3):
         train(tiny(tmp_path / str(unroll), "updates_per_step=3", f"update_unroll={unroll}"))
@@ -240,8 +240,8 @@ def test_unrolled_updates_learn_what_the_loop_learns(tmp_path):
         for loop, unrolled in zip(rows[1], rows[unroll]):
             assert loop.keys() == unrolled.keys()
             for key, value in loop.items():
-                if not key.startswith("kappa/"):
+                if not isinstance(value, float):
                     assert unrolled[key] == value, (unroll, key)
-                else:
-                    rtol = 1e-2 if key.endswith("_loss") else 1e-5
-                    np.testing.assert_allclose(unrolled[key], value, rtol=rtol, atol=1e-6, err_msg=(unroll, key))
+                    continue
+                rtol = 1e-2 if key.startswith("kappa/") and key.endswith("_loss") else 1e-5
+                np.testing.assert_allclose(unrolled[key], value, rtol=rtol, atol=1e-6, err_msg=(unroll, key))
