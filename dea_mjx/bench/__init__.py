@@ -23,8 +23,8 @@ from typing import Callable, NamedTuple
 from dea_mjx.bench.kernels import profile
 from dea_mjx.bench.measure import device_info, interleaved, with_rates
 from dea_mjx.bench.rows import (bench_brax_sac, bench_compile, bench_env_only, bench_faithful,
-                                bench_loop, bench_massive, dtype_rows, faithful_call, markdown,
-                                massive_call, sbx_call)
+                                bench_loop, bench_massive, compared_rows, dtype_rows, faithful_call,
+                                markdown, massive_call, sbx_call)
 from dea_mjx.io import write_json
 from dea_mjx.networks import MATMUL_DTYPES
 
@@ -173,49 +173,35 @@ def mode_members(args, s: Sizes, emit) -> None:
 def mode_dtype(args, s: Sizes, emit) -> None:
     """``matmul_dtype`` float32 beside bfloat16, interleaved: the faithful N = 10, UTD 20 update
     at 1 and 10 seeds, and with ``--envs`` the massive preset's DEA chunk."""
-    steps_per_call = 10 if s.quick else 50
-    for seeds in (1, 2) if s.quick else (1, 10):
-        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"matmul_dtype={dtype}",))
-                   for dtype in MATMUL_DTYPES]
-        emit(*dtype_rows(callers, max(s.repeats, 5), 20 * steps_per_call))
-    for name in s.envs if args.envs else []:
-        for n in s.parallel:
-            iterations = max(s.iters // 4, 2)
-            callers = [massive_call(name, n, iterations, ("regime=massive", f"matmul_dtype={dtype}", *args.set))[:2]
-                       for dtype in MATMUL_DTYPES]
-            rows = dtype_rows(callers, s.repeats, iterations * callers[0][1]["updates_per_step"])
-            for row in rows:
-                row["env_steps_per_s"] = n * iterations / row["chunk_s"]
-            emit(*rows)
+    side_by_side(args, s, emit, "matmul_dtype", MATMUL_DTYPES, MATMUL_DTYPES, "bf16_over_f32")
 
 
 def mode_unroll(args, s: Sizes, emit) -> None:
     """``update_unroll=1`` (the U updates a loop) beside ``update_unroll=U`` (straight-line),
     interleaved: the faithful N = 10, UTD 20 update at 1 and 10 seeds, and with ``--envs`` the
     massive preset's DEA chunk. Each row keeps its compile time: unrolling trades it for speed."""
+    side_by_side(args, s, emit, "update_unroll", (1, 20), (1, 8), "unrolled_over_loop")
+
+
+def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
+    """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
+    update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
+    ``--envs`` the massive preset's chunk at the ``massive`` values."""
     steps_per_call = 10 if s.quick else 50
     for seeds in (1, 2) if s.quick else (1, 10):
-        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"update_unroll={unroll}",))
-                   for unroll in (1, 20)]
-        emit(*unroll_rows(callers, max(s.repeats, 5), 20 * steps_per_call, (1, 20)))
+        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"{key}={value}",))
+                   for value in faithful]
+        emit(*compared_rows(callers, max(s.repeats, 5), 20 * steps_per_call, key, faithful, ratio))
     for name in s.envs if args.envs else []:
         for n in s.parallel:
             iterations = max(s.iters // 4, 2)
-            callers = [massive_call(name, n, iterations, ("regime=massive", f"update_unroll={unroll}", *args.set))[:2]
-                       for unroll in (1, 8)]
-            rows = unroll_rows(callers, s.repeats, iterations * callers[0][1]["updates_per_step"], (1, 8))
+            callers = [massive_call(name, n, iterations, ("regime=massive", f"{key}={value}", *args.set))[:2]
+                       for value in massive]
+            rows = compared_rows(callers, s.repeats, iterations * callers[0][1]["updates_per_step"], key,
+                                 massive, ratio)
             for row in rows:
                 row["env_steps_per_s"] = n * iterations / row["chunk_s"]
             emit(*rows)
-
-
-def unroll_rows(callers: list, repeats: int, updates_per_call: int, unrolls: tuple[int, int]) -> list[dict]:
-    """The two callers' rows timed interleaved, the unrolled one with its speed-up."""
-    timings = interleaved([call for call, _ in callers], repeats)
-    rows = [with_rates(row | {"update_unroll": unroll}, first, times, updates_per_call)
-            for (_, row), (first, times), unroll in zip(callers, timings, unrolls)]
-    rows[1]["unrolled_over_loop"] = rows[1]["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
-    return rows
 
 
 def mode_loop(args, s: Sizes, emit) -> None:

@@ -149,14 +149,21 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
     return with_rates(row, first, times, updates * steps)
 
 
+def compared_rows(callers: list, repeats: int, updates_per_call: int, key: str, values: tuple,
+                  ratio: str) -> list[dict]:
+    """Two callers' rows, ``key`` set to its value in each, timed interleaved; the second row
+    with ``ratio``: its updates/s over the first's."""
+    timings = interleaved([call for call, _ in callers], repeats)
+    rows = [with_rates(row | {key: value}, first, times, updates_per_call)
+            for (_, row), (first, times), value in zip(callers, timings, values)]
+    rows[1][ratio] = rows[1]["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
+    return rows
+
+
 def dtype_rows(callers: list, repeats: int, updates_per_call: int) -> list[dict]:
     """The callers' rows, one per ``MATMUL_DTYPES`` (float32, bfloat16), timed interleaved; the
     bfloat16 row with its speed-up."""
-    timings = interleaved([call for call, _ in callers], repeats)
-    rows = [with_rates(row | {"matmul_dtype": dtype}, first, times, updates_per_call)
-            for (_, row), (first, times), dtype in zip(callers, timings, MATMUL_DTYPES)]
-    rows[1]["bf16_over_f32"] = rows[1]["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
-    return rows
+    return compared_rows(callers, repeats, updates_per_call, "matmul_dtype", MATMUL_DTYPES, "bf16_over_f32")
 
 
 def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: int,
