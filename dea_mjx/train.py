@@ -138,9 +138,11 @@ def make_core(cfg, obs_size: int, action_size: int, axis_name: str | None = None
                                 jax.tree.map(lambda x: x[0], (batches, keys)))
         zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
         # ``update_unroll``: on a GPU each iteration of a loop copies its predicate to the host and
-        # waits for it; unrolled, the U updates are one straight-line program.
+        # waits for it; unrolled, the U updates are one straight-line program. The default, 1,
+        # keeps the loop at every U (U = 1 included).
+        unroll = True if 1 < updates <= cfg.update_unroll else cfg.update_unroll
         (learner_state, sums), td = jax.lax.scan(one_update, (state.learner, zeros), (batches, keys),
-                                                 unroll=cfg.update_unroll if cfg.update_unroll < updates else True)
+                                                 unroll=unroll)
         metrics = jax.tree.map(lambda x: x / updates, sums)
         replay_state = state.replay
         if replay.uses_td:
