@@ -4,7 +4,9 @@ Each side's program is ``lax.scan`` over U of its own update on minibatches of t
 preset's shape (ant's sizes: 27 observations, 8 actions; batch 512; U = 8), compiled for the
 default backend; ``kernels.launches`` counts what the scan's body launches (one update).
 Counting needs no timing, so a CPU answers "did this change add launches?" (its count is
-XLA:CPU's, a GPU's is XLA:GPU's: compare counts within one backend).
+XLA:CPU's, a GPU's is XLA:GPU's: compare counts within one backend). Each row also carries the
+update's arithmetic (``flops``, XLA's cost analysis of the same program), which does not depend
+on the backend: what a kernel count cannot say, how much work the launches do between them.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def batches(batch: int, updates: int, obs: int = OBS, act: int = ACT):
                  terminated=jnp.zeros(shape), truncated=jnp.zeros(shape))
 
 
-def ours_program(settings: list[str], batch: int, updates: int) -> str:
+def ours_program(settings: list[str], batch: int, updates: int):
     """The optimised HLO of our learning block as a chunk runs it (``dea_mjx.train``: U·B rows
     drawn from the replay, then the scan of U updates), on a small replay."""
     from dea_mjx.config import load_config
@@ -46,10 +48,10 @@ def ours_program(settings: list[str], batch: int, updates: int) -> str:
     core = make_core(cfg, OBS, ACT)
     state = core.init_state(jax.random.PRNGKey(0), None, jnp.zeros((1, OBS)))
     state = state.replace(replay=state.replay.replace(size=jnp.int32(cfg.buffer_size)))
-    return jax.jit(lambda s, k: core.learn(s, k)).lower(state, jax.random.PRNGKey(1)).compile().as_text()
+    return jax.jit(lambda s, k: core.learn(s, k)).lower(state, jax.random.PRNGKey(1)).compile()
 
 
-def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tuple[int, ...] = (256, 256)) -> str:
+def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tuple[int, ...] = (256, 256)):
     """The optimised HLO of U of Brax SAC's updates in a scan (``dea_mjx.brax_sac.brax_update``:
     Brax's own losses and update functions), obs normalisation on as in our massive preset."""
     from brax.training.acme import running_statistics
@@ -71,23 +73,34 @@ def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tupl
             return step(s, brax_transitions(rows), (k_alpha, k_critic, k_actor))
         return jax.lax.scan(body, state, (data, jax.random.split(key, updates)))
 
-    return jax.jit(run).lower(state, batches(batch, updates), jax.random.PRNGKey(1)).compile().as_text()
+    return jax.jit(run).lower(state, batches(batch, updates), jax.random.PRNGKey(1)).compile()
+
+
+def flops(compiled) -> float:
+    """The floating-point operations of one update: XLA's cost analysis of the program, which
+    counts a loop's body once (so: one update, plus the block's few row draws around it)."""
+    cost = compiled.cost_analysis()
+    return float((cost[0] if isinstance(cost, (list, tuple)) else cost)["flops"])
 
 
 def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256)) -> list[dict]:
     """Per update: the launches of ours at each of ``SHAPES`` and of Brax SAC at the massive
-    preset's shape, with the count by opcode; ``sets`` are extra settings for ours. The count
-    does not depend on the widths (``hidden``), only the time does."""
+    preset's shape, with the count by opcode and the arithmetic (``flops``); ``sets`` are extra
+    settings for ours. The count does not depend on the widths (``hidden``); the time and the
+    arithmetic do."""
     platform = jax.default_backend()
     rows = []
     widths = f"hidden_sizes=[{','.join(map(str, hidden))}]"
     for name, (settings, batch, updates) in SHAPES.items():
-        counted = launches(ours_program([*settings, widths, *sets], batch, updates))
+        compiled = ours_program([*settings, widths, *sets], batch, updates)
+        counted = launches(compiled.as_text())
         rows.append({"kind": "launches", "side": "ours", "shape": name, "platform": platform,
                      "batch_size": batch, "updates_per_step": updates, "settings": [*settings, *sets],
-                     "per_update": counted["largest_loop_body"], "by_opcode": counted["largest_loop_body_by_opcode"]})
-    counted = launches(brax_program(512, 8, hidden=hidden))
+                     "per_update": counted["largest_loop_body"], "flops": flops(compiled),
+                     "by_opcode": counted["largest_loop_body_by_opcode"]})
+    compiled = brax_program(512, 8, hidden=hidden)
+    counted = launches(compiled.as_text())
     rows.append({"kind": "launches", "side": "brax", "shape": "massive brax-sac N=2", "platform": platform,
                  "batch_size": 512, "updates_per_step": 8, "per_update": counted["largest_loop_body"],
-                 "by_opcode": counted["largest_loop_body_by_opcode"]})
+                 "flops": flops(compiled), "by_opcode": counted["largest_loop_body_by_opcode"]})
     return rows

@@ -312,6 +312,10 @@ def bench_loop(env_name: str, seeds: int, quick: bool, workers: int = 0, setting
             "env_steps_per_s_per_seed": 1e3 / (split["env_ms"] + in_loop)}
 
 
+def gflop(row: dict) -> str:
+    return f"{row['flops'] / 1e9:.2f}" if "flops" in row else "-"  # rows from before the count had none
+
+
 def markdown(results: list[dict]) -> str:
     counted = [r for r in results if r["kind"] == "launches"]
     results = [r for r in results if r["kind"] != "launches"]
@@ -319,9 +323,10 @@ def markdown(results: list[dict]) -> str:
              "| updates/s total | compile s | peak MiB |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     if counted:
-        lines = ["| side | update | platform | batch | U | kernels per update |", "|---|---|---|---|---|---|"]
+        lines = ["| side | update | platform | batch | U | kernels per update | GFLOP per update |",
+                 "|---|---|---|---|---|---|---|"]
         lines += [f"| {r['side']} | {r['shape']} | {r['platform']} | {r['batch_size']} | {r['updates_per_step']} "
-                  f"| {r['per_update']} |" for r in counted] + ([""] + lines if results else [])
+                  f"| {r['per_update']} | {gflop(r)} |" for r in counted] + ([""] + lines if results else [])
     for r in results:
         peak = r.get("peak_device_bytes")
         ups = r.get("updates_per_s", r.get("updates_per_s_per_seed"))
