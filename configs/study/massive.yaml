@@ -63,3 +63,20 @@ cells:
      cost_s: 260, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 260, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  # The search for the massive preset's defaults (issue: learn better than the peer), on ant
+  # first (its cells are the cheapest): the preset (profile=brax, above) with one choice changed
+  # each. The update shape (half or a quarter of the updates on twice or four times the batch:
+  # the same rows per vector step, fewer launches), the learning rates, α's step size, the
+  # entropy target and LayerNorm's place. The winners then run on cheetah-run and walker-run.
+  - {task: ant, algo: dea, name: dea-u4-b1024, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
+     extra: [profile=brax, updates_per_step=4, batch_size=1024]}
+  - {task: ant, algo: dea, name: dea-u2-b2048, regime: massive, seeds: 5, steps: 3000000, cost_s: 100,
+     extra: [profile=brax, updates_per_step=2, batch_size=2048]}
+  - {task: ant, algo: dea, name: dea-lr-1e-3, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
+     extra: [profile=brax, actor_lr=0.001, critic_lr=0.001]}
+  - {task: ant, algo: dea, name: dea-alpha-lr-1e-3, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
+     extra: [profile=brax, alpha_lr=0.001]}
+  - {task: ant, algo: dea, name: dea-entropy-full, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
+     extra: [profile=brax, target_entropy_scale=1.0]}
+  - {task: ant, algo: dea, name: dea-layer-norm-pre, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
+     extra: [profile=brax, layer_norm_at=pre_activation]}
