@@ -13,8 +13,7 @@ cells:
   - {task: hopper, algo: sac, regime: massive, seeds: 5, steps: 200000, cost_s: 1100,
      extra: [profile=none, ensemble_size=2, parallel_envs=16, updates_per_step=2, batch_size=256]}
   # DEA (N = 10) with the same profile and cell shape: the aggregation rule the only difference
-  # from the first row, a CPU proxy for the massive preset's DEA beside the peer. Its first
-  # attempt was cut at 75% after 4,000 s on a shared 2-core CPU (kept as the partial, reported
-  # with --until); it checkpoints at its evaluations so that a cut attempt resumes.
+  # from the first row, a CPU proxy for the massive preset's DEA beside the peer (~3,400 s on a
+  # 2-core CPU); it checkpoints at its evaluations so that a cut attempt resumes.
   - {task: hopper, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 200000, cost_s: 5400,
      extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, checkpoint_every=33334]}

@@ -10,6 +10,7 @@ total_steps: 200000
 warmup_steps: 8192
 updates_per_step: 2
 batch_size: 256
+update_unroll: 1
 buffer_size: 1000000
 replay: uniform
 ensemble_size: 10
@@ -53,10 +54,10 @@ eval_workers: 0
 eval_every: 33334
 eval_episodes: 10
 log_every: 16667
-out_dir: docs/results/parity_cpu/hopper/dea-brax-profile.partial
+out_dir: docs/results/parity_cpu/hopper/dea-brax-profile
 progress: true
 compile_cache: 'on'
-checkpoint_every: 0
+checkpoint_every: 33334
 keep: 1
 resume: false
 devices: 0
