@@ -17,3 +17,7 @@ cells:
   # 2-core CPU); it checkpoints at its evaluations so that a cut attempt resumes.
   - {task: hopper, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 200000, cost_s: 5400,
      extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, checkpoint_every=33334]}
+  # The update shape at this scale: half the updates on twice the batch (the same rows per vector
+  # step), against the DEA cell above; on the GPU the same question is ant/dea-u4-b1024.
+  - {task: hopper, algo: dea, name: dea-u1-b512, regime: massive, seeds: 5, steps: 200000, cost_s: 2200,
+     extra: [profile=brax, parallel_envs=16, updates_per_step=1, batch_size=512, checkpoint_every=33334]}
