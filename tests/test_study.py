@@ -312,3 +312,25 @@ def test_only_runs_the_cells_it_names_in_its_order_and_refuses_a_name_the_study_
     assert listed == ["cartpole-balance/sac", "cartpole-balance/dea"]
     with pytest.raises(SystemExit, match="--only names cartpole-balance/td3, not cells of this study"):
         study.main([str(spec), "--out", str(tmp_path / "r"), "--list", "--only", "cartpole-balance/td3"])
+
+
+def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
+    """A queued GPU call that dies on a misspelt key wastes the call: each cell of ours in
+    ``configs/study/*.yaml`` makes a command whose settings load as a checked Config, and
+    each peer cell names a task the peer knows."""
+    import yaml
+
+    from dea_mjx.config import load_config
+    from envs import get_task
+
+    specs = sorted((study.ROOT / "configs" / "study").glob("*.yaml"))
+    assert specs
+    for spec in specs:
+        for cell in yaml.safe_load(spec.read_text())["cells"]:
+            args = study.command(cell, tmp_path)
+            if cell["algo"] == "brax-sac":
+                assert get_task(cell["task"]) is not None, (spec.name, cell)
+                continue
+            settings = args[args.index("dea_mjx.run") + 1:]
+            cfg = load_config([s for s in settings if not s.startswith("out_dir=")])
+            assert cfg.env == cell["task"] and cfg.algo == cell["algo"], (spec.name, cell)
