@@ -5,8 +5,8 @@ preset's shape (ant's sizes: 27 observations, 8 actions; batch 512; U = 8), comp
 default backend; ``kernels.launches`` counts what the scan's body launches (one update).
 Counting needs no timing, so a CPU answers "did this change add launches?" (its count is
 XLA:CPU's, a GPU's is XLA:GPU's: compare counts within one backend). Each row also carries the
-update's arithmetic (``flops``, XLA's cost analysis of the same program), which does not depend
-on the backend: what a kernel count cannot say, how much work the launches do between them.
+update's arithmetic (``flops``, XLA's cost analysis of the same program; fusion does not change
+it): what a kernel count cannot say, how much work the launches do between them.
 """
 
 from __future__ import annotations
@@ -38,8 +38,9 @@ def batches(batch: int, updates: int, obs: int = OBS, act: int = ACT):
 
 
 def ours_program(settings: list[str], batch: int, updates: int):
-    """The optimised HLO of our learning block as a chunk runs it (``dea_mjx.train``: U·B rows
-    drawn from the replay, then the scan of U updates), on a small replay."""
+    """The compiled program (``.as_text()``: its optimised HLO) of our learning block as a
+    chunk runs it (``dea_mjx.train``: U·B rows drawn from the replay, then the scan of U
+    updates), on a small replay."""
     from dea_mjx.config import load_config
     from dea_mjx.train import make_core
 
@@ -52,7 +53,7 @@ def ours_program(settings: list[str], batch: int, updates: int):
 
 
 def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tuple[int, ...] = (256, 256)):
-    """The optimised HLO of U of Brax SAC's updates in a scan (``dea_mjx.brax_sac.brax_update``:
+    """The compiled program of U of Brax SAC's updates in a scan (``dea_mjx.brax_sac.brax_update``:
     Brax's own losses and update functions), obs normalisation on as in our massive preset."""
     from brax.training.acme import running_statistics
     from brax.training.agents.sac import networks as sac_networks
