@@ -59,7 +59,7 @@ progress: true
 compile_cache: 'on'
 checkpoint_every: 33334
 keep: 1
-resume: false
+resume: true
 devices: 0
 device_strategy: seeds
 derived:
