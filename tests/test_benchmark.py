@@ -8,6 +8,7 @@ import pytest
 
 from dea_mjx import bench as benchmark
 from dea_mjx.bench import kernels
+from dea_mjx.networks import MATMUL_DTYPES
 
 
 @pytest.mark.slow
@@ -57,11 +58,11 @@ def test_interleaved_rows_take_their_repeats_in_turn():
     assert row["updates_per_s_per_seed"] == 200 and row["updates_per_s_total"] == 400
 
 
-def test_dtype_rows_pair_float32_and_bfloat16_timed_in_turn(monkeypatch):
+def test_compared_rows_pair_float32_and_bfloat16_timed_in_turn(monkeypatch):
     clock = iter([0.0, 1.0, 1.0, 3.0] + [t for i in range(5) for t in (10 * i, 10 * i + 0.5, 10 * i + 1, 10 * i + 1.25)])
     monkeypatch.setattr(benchmark.time, "perf_counter", lambda: next(clock))
     callers = [(lambda: None, {"seeds": 1, "kind": "dea"}), (lambda: None, {"seeds": 1, "kind": "dea"})]
-    f32, bf16 = benchmark.dtype_rows(callers, 5, 100)
+    f32, bf16 = benchmark.compared_rows(callers, 5, 100, "matmul_dtype", MATMUL_DTYPES, "bf16_over_f32")
     assert (f32["matmul_dtype"], bf16["matmul_dtype"]) == ("float32", "bfloat16")
     assert f32["chunk_s"] == 0.5 and bf16["chunk_s"] == 0.25
     assert bf16["bf16_over_f32"] == 2.0 and "bf16_over_f32" not in f32

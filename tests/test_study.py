@@ -318,15 +318,13 @@ def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
     """A queued GPU call that dies on a misspelt key wastes the call: each cell of ours in
     ``configs/study/*.yaml`` makes a command whose settings load as a checked Config, and
     each peer cell names a task the peer knows."""
-    import yaml
-
     from dea_mjx.config import load_config
     from envs import get_task
 
     specs = sorted((study.ROOT / "configs" / "study").glob("*.yaml"))
     assert specs
     for spec in specs:
-        for cell in yaml.safe_load(spec.read_text())["cells"]:
+        for cell in study.load_study(str(spec))[1]:
             args = study.command(cell, tmp_path)
             if cell["algo"] == "brax-sac":
                 assert get_task(cell["task"]) is not None, (spec.name, cell)

@@ -23,7 +23,7 @@ from typing import Callable, NamedTuple
 from dea_mjx.bench.kernels import profile
 from dea_mjx.bench.measure import device_info, interleaved, with_rates
 from dea_mjx.bench.rows import (bench_brax_sac, bench_compile, bench_env_only, bench_faithful,
-                                bench_loop, bench_massive, compared_rows, dtype_rows, faithful_call,
+                                bench_loop, bench_massive, compared_rows, faithful_call,
                                 markdown, massive_call, sbx_call)
 from dea_mjx.io import write_json
 from dea_mjx.networks import MATMUL_DTYPES

@@ -17,7 +17,6 @@ import numpy as np
 
 from dea_mjx.bench.kernels import launches
 from dea_mjx.bench.measure import interleaved, peak_bytes, timed, with_rates
-from dea_mjx.networks import MATMUL_DTYPES
 
 
 def bench_env_only(env_name: str, envs: int, steps: int, repeats: int) -> dict:
@@ -158,12 +157,6 @@ def compared_rows(callers: list, repeats: int, updates_per_call: int, key: str, 
             for (_, row), (first, times), value in zip(callers, timings, values)]
     rows[1][ratio] = rows[1]["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
     return rows
-
-
-def dtype_rows(callers: list, repeats: int, updates_per_call: int) -> list[dict]:
-    """The callers' rows, one per ``MATMUL_DTYPES`` (float32, bfloat16), timed interleaved; the
-    bfloat16 row with its speed-up."""
-    return compared_rows(callers, repeats, updates_per_call, "matmul_dtype", MATMUL_DTYPES, "bf16_over_f32")
 
 
 def bench_brax_sac(env_name: str, envs: int, updates: int, batch: int, steps: int,
