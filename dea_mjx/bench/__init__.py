@@ -25,6 +25,7 @@ from dea_mjx.bench.measure import device_info, interleaved, with_rates
 from dea_mjx.bench.rows import (bench_brax_sac, bench_compile, bench_env_only, bench_faithful,
                                 bench_loop, bench_massive, compared_rows, faithful_call,
                                 markdown, massive_call, sbx_call)
+from dea_mjx.config import FACTS
 from dea_mjx.io import write_json
 from dea_mjx.networks import MATMUL_DTYPES
 
@@ -183,6 +184,14 @@ def mode_unroll(args, s: Sizes, emit) -> None:
     side_by_side(args, s, emit, "update_unroll", (1, 20), (1, 8), "unrolled_over_loop")
 
 
+def mode_kappa(args, s: Sizes, emit) -> None:
+    """``kappa_critics=updated`` beside ``pre_update``, interleaved: DEA's κ steps on the critics
+    after this update's critic step (two more ensemble passes) or before it; the faithful N = 10,
+    UTD 20 update at 1 and 10 seeds, and with ``--envs`` the massive preset's DEA chunk."""
+    values = FACTS["kappa_critics"]["choices"]  # ("updated", "pre_update")
+    side_by_side(args, s, emit, "kappa_critics", values, values, "pre_update_over_updated")
+
+
 def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
     """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
     update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
@@ -246,7 +255,7 @@ MODES: dict[str, Callable] = {
     "massive": mode_massive, "peer": mode_peer, "pair": mode_pair, "preset": mode_preset,
     "compile": mode_compile, "replay": mode_replay, "sbx": mode_sbx, "members": mode_members,
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
-    "launches": mode_launches, "unroll": mode_unroll,
+    "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa,
 }
 
 
