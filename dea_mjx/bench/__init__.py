@@ -195,12 +195,13 @@ def mode_kappa(args, s: Sizes, emit) -> None:
 def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
     """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
     update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
-    ``--envs`` the massive preset's chunk at the ``massive`` values."""
+    ``--envs`` the massive preset's chunk at the ``massive`` values; ``--set`` applies to both."""
     steps_per_call = 10 if s.quick else 50
     for seeds in (1, 2) if s.quick else (1, 10):
-        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"{key}={value}",))
+        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"{key}={value}", *args.set))
                    for value in faithful]
-        emit(*compared_rows(callers, max(s.repeats, 5), 20 * steps_per_call, key, faithful, ratio))
+        emit(*with_settings(compared_rows(callers, max(s.repeats, 5), 20 * steps_per_call, key, faithful, ratio),
+                            args.set))
     for name in s.envs if args.envs else []:
         for n in s.parallel:
             iterations = max(s.iters // 4, 2)
@@ -210,7 +211,12 @@ def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple
                                  massive, ratio)
             for row in rows:
                 row["env_steps_per_s"] = n * iterations / row["chunk_s"]
-            emit(*rows)
+            emit(*with_settings(rows, args.set))
+
+
+def with_settings(rows: list[dict], sets: list[str]) -> list[dict]:
+    """The rows, each naming the ``--set`` settings it ran with (none: the rows as they are)."""
+    return [row | {"settings": list(sets)} for row in rows] if sets else rows
 
 
 def mode_loop(args, s: Sizes, emit) -> None:
@@ -273,7 +279,8 @@ def main(argv=None) -> int:
                             f"{name} ({fn.__doc__.strip().splitlines()[0].rstrip('.,:')})" for name, fn in MODES.items()))
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset and loop rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a config setting for our preset, pair, compile, loop and launches rows (repeatable)")
+                        help="a config setting for our preset, pair, compile, loop, launches, dtype, unroll "
+                        "and kappa rows (repeatable)")
     parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
                         "(env_workers and eval_workers; 0 = the envs in the run's own process)")
     parser.add_argument("--out", type=Path)
