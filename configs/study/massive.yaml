@@ -80,3 +80,7 @@ cells:
      extra: [profile=brax, target_entropy_scale=1.0]}
   - {task: ant, algo: dea, name: dea-layer-norm-pre, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
      extra: [profile=brax, layer_norm_at=pre_activation]}
+  # κ's steps on the critics from before this update's critic step: two ensemble passes fewer
+  # per update; level with the default on the CPU's hopper cell (docs/results/parity_cpu/report_kappa).
+  - {task: ant, algo: dea, name: dea-kappa-pre-update, regime: massive, seeds: 5, steps: 3000000, cost_s: 120,
+     extra: [profile=brax, kappa_critics=pre_update]}
