@@ -68,6 +68,27 @@ def test_compared_rows_pair_float32_and_bfloat16_timed_in_turn(monkeypatch):
     assert bf16["bf16_over_f32"] == 2.0 and "bf16_over_f32" not in f32
 
 
+def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypatch):
+    """``--modes kappa``: the faithful update at both ``kappa_critics`` values, each row with the
+    value it ran and the ``--set`` settings (which reach the faithful rows too)."""
+    made = []
+
+    def fake_call(*args, overrides=(), **kwargs):
+        made.append(overrides)
+        return (lambda: None), {"kind": "dea", "seeds": args[4]}
+
+    monkeypatch.setattr(benchmark, "faithful_call", fake_call)
+    rows = []
+    args = benchmark.argparse.Namespace(set=["matmul_dtype=bfloat16"], envs=None)
+    sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs=None, parallel=None))
+    benchmark.mode_kappa(args, sizes, lambda *emitted: rows.extend(emitted))
+    assert made == [("kappa_critics=updated", "matmul_dtype=bfloat16"),
+                    ("kappa_critics=pre_update", "matmul_dtype=bfloat16")] * 2  # 1 seed, then 2
+    assert [r["kappa_critics"] for r in rows] == ["updated", "pre_update"] * 2
+    assert all(r["settings"] == ["matmul_dtype=bfloat16"] for r in rows)
+    assert "pre_update_over_updated" in rows[1] and "pre_update_over_updated" not in rows[0]
+
+
 def test_launch_counts_read_the_entry_and_the_largest_loop_body_from_hlo_text():
     """A hand-written module: fusion bodies and reduction operators are not launches; the loop
     body's fusions and GEMM custom call are; get-tuple-element and friends are not."""
