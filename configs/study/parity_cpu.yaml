@@ -22,7 +22,7 @@ cells:
   - {task: hopper, algo: dea, name: dea-u1-b512, regime: massive, seeds: 5, steps: 200000, cost_s: 2200,
      extra: [profile=brax, parallel_envs=16, updates_per_step=1, batch_size=512, checkpoint_every=33334]}
   # κ's steps read the critics from before this update's critic step (kappa_critics=pre_update):
-  # one ensemble pass fewer per update (the launches benchmark's FLOPs fall by about a quarter),
+  # two ensemble passes fewer per update (the launches benchmark's FLOPs fall by about a quarter),
   # against the DEA cell above; it becomes the massive preset's choice only if it learns as well.
   - {task: hopper, algo: dea, name: dea-kappa-pre-update, regime: massive, seeds: 5, steps: 200000, cost_s: 3600,
      extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, kappa_critics=pre_update,
