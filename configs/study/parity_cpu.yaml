@@ -27,3 +27,9 @@ cells:
   - {task: hopper, algo: dea, name: dea-kappa-pre-update, regime: massive, seeds: 5, steps: 200000, cost_s: 3600,
      extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, kappa_critics=pre_update,
              checkpoint_every=33334]}
+  # α's step size at 1e-3 (Brax's is fixed at 3e-4; on both sides log α falls at Adam's full
+  # step for much of a run), against the DEA cell above; on the GPU the same question is
+  # ant/dea-alpha-lr-1e-3.
+  - {task: hopper, algo: dea, name: dea-alpha-lr-1e-3, regime: massive, seeds: 5, steps: 200000, cost_s: 3600,
+     extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, alpha_lr=0.001,
+             checkpoint_every=33334]}
