@@ -63,14 +63,16 @@ def card_of(run_dir: Path) -> str | None:
 # of ``SHORT`` (the paper's symbols where it has one).
 VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "batch_size", "parallel_envs",
                 "normalize_obs", "critic_layer_norm", "kappa_critics", "learn_kappa", "kappa_bar_init",
-                "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "buffer_size", "profile",
+                "kappa_init", "target_entropy", "backend", "matmul_dtype", "critic_lr", "alpha_lr", "buffer_size",
+                "profile",
                 *SWITCHES)
 PEERS = ("brax-sac",)
 LINESTYLES = {"dea": "-", "sac": "--", "redq": ":", "brax-sac": "-."}  # the rule is told by the line's style
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
          "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
          "kappa_critics": "κ reads", "learn_kappa": "learn κ", "kappa_bar_init": "κ̄₀", "kappa_init": "κ₀",
-         "target_entropy": "H_target", "matmul_dtype": "matmul", "critic_lr": "lr", "buffer_size": "replay"}
+         "target_entropy": "H_target", "matmul_dtype": "matmul", "critic_lr": "lr", "alpha_lr": "α lr",
+         "buffer_size": "replay"}
 # What a null setting means, for labels (no "|": labels go into markdown tables).
 # A key missing from an older run's config.yaml is its default then.
 NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32", "profile": "none"}
