@@ -1,8 +1,9 @@
 """The run schema: one frozen dataclass, parsed once at the edge, validated, never mutated.
 
-Sources, later ones winning: the defaults below < ``configs/regime/<regime>.yaml`` <
-``configs/profile/<profile>.yaml`` < ``configs/algo/<algo>.yaml`` (where it exists) <
-``key=value`` overrides. OmegaConf merges them (it type-checks each value against the
+Sources, later ones winning: the defaults below < ``configs/profile/<profile>.yaml`` <
+``configs/regime/<regime>.yaml`` < ``configs/algo/<algo>.yaml`` (where it exists) <
+``key=value`` overrides: a profile sets the learner's switches, a regime its sizes and step
+sizes, and a regime's own value of a key wins over its profile's (massive: α's step size). OmegaConf merges them (it type-checks each value against the
 dataclass and reads YAML); we turn its errors, and our own range checks, into one-line
 :class:`ConfigError` messages. Each key's facts live beside it (``key(default, "meaning",
 ...)``): its one-line meaning (``--help`` and the README read it here), its allowed values,
@@ -76,9 +77,9 @@ class Config:
     algo: str = key("dea", "aggregation rule: dea | redq | sac (paper Table 1)", choices=_names(RULES))
     regime: str = key("", "preset: interactive | sample_efficient | massive (configs/regime/)",
                       choices=REGIMES, program=False)
-    profile: str = key("", "learner profile on top of the regime: brax = Brax SAC's choices for every "
-                           "switch below, none = the defaults (the paper's reading); empty = the regime's "
-                           "(massive: brax) (configs/profile/)", choices=PROFILES, program=False)
+    profile: str = key("", "learner profile, the regime's own keys read over it: brax = Brax SAC's choices "
+                           "for every switch below, none = the defaults (the paper's reading); empty = the "
+                           "regime's (massive: brax) (configs/profile/)", choices=PROFILES, program=False)
     # Scale.
     parallel_envs: int = key(2, "envs per seed (mjx: one batched program; host: CPU MuJoCo envs)")
     seeds: int = key(1, "independent seeds trained together (vmapped)")
@@ -303,12 +304,13 @@ def load_config(args: list[str] | None = None, base: dict | None = None) -> Conf
     try:
         preset = _load_preset("regime", str(regime), REGIMES) if regime else {}
         # A regime may name the profile it learns best with (massive: brax); the command
-        # line's wins, profile=none included.
+        # line's wins, profile=none included. The regime is read on top of the profile, so
+        # that what a regime chose by measurement stays its own whichever profile it runs.
         profile = overrides.get("profile") or preset.get("profile", Config.profile)
-        if regime:
-            layers.append(preset)
         if profile:
             layers.append(_load_preset("profile", str(profile), PROFILES))
+        if regime:
+            layers.append(preset)
         layers.append(_load_preset("algo", str(algo), tuple(RULES), optional=True))
         for name, value in overrides.items():  # checked one by one, to name the bad key
             try:

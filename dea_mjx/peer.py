@@ -49,7 +49,8 @@ def preset(task) -> dict:
 def like_ours(task) -> dict:
     """Brax SAC set as ``regime=massive`` sets ours (configs/regime/massive.yaml): 1024 envs,
     8 updates per vector step, batch 512, Adam 3e-4, γ 0.99, τ 0.005, obs normalisation,
-    LayerNorm critic, 8192 warm-up steps, 1M-row replay."""
+    LayerNorm critic, 8192 warm-up steps, 1M-row replay. Not α's step size: Brax's ``train()``
+    fixes it at 3e-4, where our preset's is 1e-3."""
     return {"num_timesteps": 5_000_000, "num_envs": 1024, "grad_updates_per_step": 8,
             "batch_size": 512, "learning_rate": 3e-4, "discounting": 0.99, "tau": 0.005,
             "normalize_observations": True, "network_factory": {"q_network_layer_norm": True},

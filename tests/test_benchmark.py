@@ -209,7 +209,8 @@ def test_kernels_per_update_ours_no_more_than_brax_sacs_and_dea_near_sac():
     a CPU judges it): our SAC rule launches no more per update than Brax SAC's own update, and
     DEA with ten critics (the κ̄, κ steps and their two critic passes included) at most a third
     more than the SAC rule with two. Nor does our SAC rule do more arithmetic (XLA's FLOP count;
-    one more critic pass would add a tenth at these widths), and DEA's is over four times it."""
+    one more critic pass would add a tenth at these widths), and DEA's is over three times it
+    (ten critics; the massive preset's κ steps reuse the critic step's passes)."""
     from dea_mjx.bench.counts import update_launch_rows
 
     found = update_launch_rows(hidden=(32, 32))
@@ -220,4 +221,4 @@ def test_kernels_per_update_ours_no_more_than_brax_sacs_and_dea_near_sac():
     assert 0 < rows["faithful dea N=10"] < dea, rows  # no LayerNorm, no normalisation
     flops = {r["shape"]: r["flops"] for r in found}
     assert flops["massive sac N=2"] <= flops["massive brax-sac N=2"], flops
-    assert flops["massive dea N=10"] > 4 * flops["massive sac N=2"], flops
+    assert flops["massive dea N=10"] > 3 * flops["massive sac N=2"], flops

@@ -54,7 +54,10 @@ def test_the_massive_regime_learns_with_brax_sacs_switches_and_profile_none_undo
 
     brax = yaml.safe_load((Path(__file__).parents[1] / "configs/profile/brax.yaml").read_text())
     massive = load_config(["env=ant", "parallel_envs=1024"])
-    assert massive.profile == "brax" and {k: getattr(massive, k) for k in brax} == brax
+    # the regime's own choices are read over its profile's: α's step size (Brax's is 3e-4)
+    assert massive.profile == "brax" and {k: getattr(massive, k) for k in brax} == brax | {"alpha_lr": 0.001}
+    assert massive.kappa_critics == "pre_update"
+    assert load_config(["env=Hopper-v5", "regime=sample_efficient", "profile=brax"]).alpha_lr == brax["alpha_lr"]
     ours = load_config(["env=ant", "parallel_envs=1024", "profile=none"])
     assert ours.profile == "none" and all(getattr(ours, k) == DEFAULTS[k] for k in SWITCHES)
     assert ours.batch_size == massive.batch_size == 512  # the regime's sizes either way

@@ -332,3 +332,36 @@ def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
             settings = args[args.index("dea_mjx.run") + 1:]
             cfg = load_config([s for s in settings if not s.startswith("out_dir=")])
             assert cfg.env == cell["task"] and cfg.algo == cell["algo"], (spec.name, cell)
+
+
+# Keys a rule does not read: a default of them that changed since a cell ran changes nothing.
+UNREAD = {"sac": ("kappa_critics", "learn_kappa", "kappa_lr", "kappa_bar_init", "kappa_init", "redq_subset_size"),
+          "redq": ("kappa_critics", "learn_kappa", "kappa_lr", "kappa_bar_init", "kappa_init"),
+          "dea": ("redq_subset_size",)}
+
+
+def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
+    """A preset whose defaults change (the massive search's winners) must not silently change
+    what a committed cell means: each finished cell of ours, its command made again from its
+    study file now, loads the settings its ``config.yaml`` recorded (the keys both know)."""
+    import yaml
+
+    from dea_mjx.config import HOST_ONLY, load_config
+
+    checked = 0
+    for spec in sorted((study.ROOT / "configs" / "study").glob("*.yaml")):
+        name, cells = study.load_study(str(spec))
+        for cell in cells:
+            run = study.cell_dir(study.ROOT / "docs" / "results" / name, cell)
+            if cell["algo"] == "brax-sac" or not (run / "cell.json").exists():
+                continue
+            ran = yaml.safe_load((run / "config.yaml").read_text())
+            args = study.command(cell, run)
+            now = load_config([a for a in args[args.index("dea_mjx.run") + 1:]
+                               if not a.startswith("out_dir=")]).to_dict()
+            changed = {k: (ran[k], now[k]) for k in ran.keys() & now.keys()
+                       if k not in HOST_ONLY and k not in UNREAD[cell["algo"]]
+                       and (tuple(ran[k]) if isinstance(ran[k], list) else ran[k]) != now[k]}
+            assert not changed, (spec.name, cell.get("name", cell["algo"]), changed)
+            checked += 1
+    assert checked >= 20

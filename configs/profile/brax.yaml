@@ -1,8 +1,8 @@
 # Brax SAC's choices (brax 0.14.2, training/agents/sac/{losses,train,networks}.py,
 # training/networks.py, training/distribution.py, envs/wrappers/training.py) for every switch
 # where our learner and Brax's differ, so that our SAC rule at N = 2 computes what Brax SAC
-# computes (tests/test_peer.py checks one update to float32 tolerance). On top of a regime:
-# the sizes, step sizes and replay stay the regime's.
+# computes (tests/test_peer.py checks one update to float32 tolerance). Under a regime: the
+# sizes, step sizes and replay stay the regime's, α's step size too where the regime sets one.
 target_entropy_scale: 0.5      # losses.py: target_entropy = -0.5 * action_size
 alpha_loss: alpha              # losses.py: alpha * stop_gradient(-log pi - H_target)
 alpha_sample: own              # the alpha loss draws its own action (key_alpha)

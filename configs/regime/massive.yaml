@@ -17,3 +17,11 @@ log_every: 50000
 # in this regime both our SAC rule and DEA learned more with them than with the paper's reading
 # (docs/results.md, massive mode, ant). profile=none sets the switches back to the defaults.
 profile: brax
+# Chosen on ant (5 seeds, H100; docs/results.md, massive mode, the search): α's Adam step 1e-3
+# instead of 3e-4 (8 updates per 1024-env step make few updates: at 3e-4 α falls, at up to
+# about Adam's full step, for 2.25M steps of a 3M-step run, and the policy's entropy meets its
+# target at 2.5M; at 1e-3 at 1.5M), and DEA's κ steps on the critics from before this update's
+# critic step (two ensemble passes fewer per update; on ant it learned at least as well as the
+# literal order, and level with it on the CPU's hopper cell).
+alpha_lr: 0.001
+kappa_critics: pre_update

@@ -1,33 +1,35 @@
 # The massive-mode study (GPU): ours (DEA, REDQ at N = 10; SAC at N = 2) beside the Brax SAC
 # peer at the same envs, updates per vector step and batch. Each cell fits one call of ~9 min
 # on an H100/H200 (cost_s: whole-cell seconds, compile included; replaced by measured ones).
-# The massive preset now learns with profile=brax; the cells made before it say profile=none
-# (our, the paper's, switches), as they ran.
+# Each cell names the settings the preset had when it ran and that the preset has changed since
+# (profile=none: our, the paper's, switches; alpha_lr=0.0003, kappa_critics=updated: before the
+# search below chose 1e-3 and pre_update), so that it runs again as it ran.
 name: massive
 cells:
-  - {task: ant, algo: dea, regime: massive, seeds: 5, steps: 3000000, cost_s: 200, extra: [profile=none]}
+  - {task: ant, algo: dea, regime: massive, seeds: 5, steps: 3000000, cost_s: 200,
+     extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated]}
   - {task: ant, algo: sac, regime: massive, seeds: 5, steps: 3000000, cost_s: 150,
-     extra: [profile=none, ensemble_size=2]}
-  - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200, extra: [profile=none]}
+     extra: [profile=none, alpha_lr=0.0003, ensemble_size=2]}
+  - {task: ant, algo: redq, regime: massive, seeds: 5, steps: 3000000, cost_s: 200, extra: [profile=none, alpha_lr=0.0003]}
   # Brax SAC set like our massive preset (dea_mjx/peer.py: like_ours), 3M steps per seed.
   - {task: ant, algo: brax-sac, seeds: 5, steps: 3000000, cost_s: 450}
   # Brax SAC's target entropy, -|A|/2 (-4 on ant), in ours (SAC's and the paper's is -|A|):
   # the one learner setting of the pair above that is known to differ.
   - {task: ant, algo: sac, name: sac-entropy-half, regime: massive, seeds: 5, steps: 3000000,
-     cost_s: 100, extra: [profile=none, ensemble_size=2, target_entropy=-4]}
+     cost_s: 100, extra: [profile=none, alpha_lr=0.0003, ensemble_size=2, target_entropy=-4]}
   - {task: ant, algo: dea, name: dea-entropy-half, regime: massive, seeds: 5, steps: 3000000,
-     cost_s: 130, extra: [profile=none, target_entropy=-4]}
+     cost_s: 130, extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated, target_entropy=-4]}
   # bf16 matmul operands (float32 accumulation and parameters): its speed beside its effect on
   # learning, against ant/dea above (an option that changes the numerics, off by default).
   - {task: ant, algo: dea, name: dea-bf16, regime: massive, seeds: 5, steps: 3000000,
-     cost_s: 130, extra: [profile=none, matmul_dtype=bfloat16]}
+     cost_s: 130, extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated, matmul_dtype=bfloat16]}
   # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8.
   - {task: cheetah-run, algo: dea, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [profile=none, parallel_envs=128]}
+     extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated, parallel_envs=128]}
   - {task: cheetah-run, algo: sac, regime: massive, seeds: 5, steps: 2000000, cost_s: 450,
-     extra: [profile=none, parallel_envs=128, ensemble_size=2]}
+     extra: [profile=none, alpha_lr=0.0003, parallel_envs=128, ensemble_size=2]}
   - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [profile=none, parallel_envs=128]}
+     extra: [profile=none, alpha_lr=0.0003, parallel_envs=128]}
   # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3),
   # scored as ours are: the deterministic policy on 10 episodes per seed (dea_mjx.peer; the
   # cut attempt scored Brax's default way, the stochastic policy on 128 envs, is kept apart as
@@ -40,47 +42,60 @@ cells:
   # Brax's fixed 3e-4 for alpha; the SAC cell below ran with our 1M-row replay, the DEA cell has
   # the preset's 4M rows, which hold all of a 2M-step run). Level with the peer, or the gap is named.
   - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
-     extra: [ensemble_size=2, profile=brax]}
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003]}
   - {task: cheetah-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 180, extra: [parallel_envs=128, ensemble_size=2, profile=brax, actor_lr=0.001, critic_lr=0.001]}
+     cost_s: 180, extra: [parallel_envs=128, ensemble_size=2, profile=brax, alpha_lr=0.0003, actor_lr=0.001, critic_lr=0.001]}
   # DEA (N = 10) with the same profile: the aggregation rule the only difference from the row above.
   - {task: ant, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
-     extra: [profile=brax]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated]}
   - {task: cheetah-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 290, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 290, extra: [parallel_envs=128, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   # A third task for the massive preset's choice: Playground's walker-run at its SAC preset's
   # shape (as cheetah-run above), the peer with that preset, ours with the massive preset
   # (profile=brax) at the preset's lr 1e-3 and replay.
   - {task: walker-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
   - {task: walker-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 300, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 300, extra: [parallel_envs=128, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
-  # REDQ (N = 10, M = 2) with the massive preset as it now is, beside DEA and the SAC rule above.
-  - {task: ant, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
-     extra: [profile=brax]}
-  - {task: cheetah-run, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
-  - {task: walker-run, algo: redq, name: redq-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, profile=brax, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, profile=brax, alpha_lr=0.0003, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   # The search for the massive preset's defaults (issue: learn better than the peer), on ant
   # first (its cells are the cheapest): the preset (profile=brax, above) with one choice changed
   # each. The update shape (half or a quarter of the updates on twice or four times the batch:
   # the same rows per vector step, fewer launches), the learning rates, α's step size, the
   # entropy target and LayerNorm's place. The winners then run on cheetah-run and walker-run.
   - {task: ant, algo: dea, name: dea-u4-b1024, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
-     extra: [profile=brax, updates_per_step=4, batch_size=1024]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, updates_per_step=4, batch_size=1024]}
   - {task: ant, algo: dea, name: dea-u2-b2048, regime: massive, seeds: 5, steps: 3000000, cost_s: 100,
-     extra: [profile=brax, updates_per_step=2, batch_size=2048]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, updates_per_step=2, batch_size=2048]}
   - {task: ant, algo: dea, name: dea-lr-1e-3, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
-     extra: [profile=brax, actor_lr=0.001, critic_lr=0.001]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001]}
   - {task: ant, algo: dea, name: dea-alpha-lr-1e-3, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
-     extra: [profile=brax, alpha_lr=0.001]}
+     extra: [profile=brax, kappa_critics=updated, alpha_lr=0.001]}
   - {task: ant, algo: dea, name: dea-entropy-full, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
-     extra: [profile=brax, target_entropy_scale=1.0]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, target_entropy_scale=1.0]}
   - {task: ant, algo: dea, name: dea-layer-norm-pre, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
-     extra: [profile=brax, layer_norm_at=pre_activation]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, layer_norm_at=pre_activation]}
   # κ's steps on the critics from before this update's critic step: two ensemble passes fewer
   # per update; level with the default on the CPU's hopper cell (docs/results/parity_cpu/report_kappa).
   - {task: ant, algo: dea, name: dea-kappa-pre-update, regime: massive, seeds: 5, steps: 3000000, cost_s: 120,
-     extra: [profile=brax, kappa_critics=pre_update]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=pre_update]}
+  # The massive preset as the search above left it (configs/regime/massive.yaml: profile=brax,
+  # α's step 1e-3, κ on the critics before the critic step): DEA on the three tasks against the
+  # peer, the SAC rule (N = 2) and REDQ (N = 10, M = 2) beside it. On cheetah-run and walker-run
+  # at Playground's SAC preset's shape and learning rates, as their cells above.
+  - {task: ant, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 90}
+  - {task: walker-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: cheetah-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: ant, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
+     extra: [ensemble_size=2]}
+  - {task: ant, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 140}
+  - {task: cheetah-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: walker-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: walker-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 250, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: cheetah-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}

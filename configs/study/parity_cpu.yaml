@@ -7,29 +7,29 @@
 name: parity_cpu
 cells:
   - {task: hopper, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 200000, cost_s: 1100,
-     extra: [ensemble_size=2, profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256]}
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, parallel_envs=16, updates_per_step=2, batch_size=256]}
   - {task: hopper, algo: brax-sac, seeds: 5, steps: 200000, cost_s: 1500,
      extra: {num_envs: 16, grad_updates_per_step: 2, batch_size: 256}}
   - {task: hopper, algo: sac, regime: massive, seeds: 5, steps: 200000, cost_s: 1100,
-     extra: [profile=none, ensemble_size=2, parallel_envs=16, updates_per_step=2, batch_size=256]}
+     extra: [profile=none, alpha_lr=0.0003, ensemble_size=2, parallel_envs=16, updates_per_step=2, batch_size=256]}
   # DEA (N = 10) with the same profile and cell shape: the aggregation rule the only difference
   # from the first row, a CPU proxy for the massive preset's DEA beside the peer (~3,400 s on a
   # 2-core CPU); it checkpoints at its evaluations so that a cut attempt resumes.
   - {task: hopper, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 200000, cost_s: 5400,
-     extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, checkpoint_every=33334]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, parallel_envs=16, updates_per_step=2, batch_size=256, checkpoint_every=33334]}
   # The update shape at this scale: half the updates on twice the batch (the same rows per vector
   # step), against the DEA cell above; on the GPU the same question is ant/dea-u4-b1024.
   - {task: hopper, algo: dea, name: dea-u1-b512, regime: massive, seeds: 5, steps: 200000, cost_s: 2200,
-     extra: [profile=brax, parallel_envs=16, updates_per_step=1, batch_size=512, checkpoint_every=33334]}
+     extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated, parallel_envs=16, updates_per_step=1, batch_size=512, checkpoint_every=33334]}
   # κ's steps read the critics from before this update's critic step (kappa_critics=pre_update):
   # two ensemble passes fewer per update (the launches benchmark's FLOPs fall by about a quarter),
   # against the DEA cell above; it becomes the massive preset's choice only if it learns as well.
   - {task: hopper, algo: dea, name: dea-kappa-pre-update, regime: massive, seeds: 5, steps: 200000, cost_s: 3600,
-     extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, kappa_critics=pre_update,
+     extra: [profile=brax, alpha_lr=0.0003, parallel_envs=16, updates_per_step=2, batch_size=256, kappa_critics=pre_update,
              checkpoint_every=33334]}
   # α's step size at 1e-3 (Brax's is fixed at 3e-4; on both sides log α falls at Adam's full
   # step for much of a run), against the DEA cell above; on the GPU the same question is
   # ant/dea-alpha-lr-1e-3.
   - {task: hopper, algo: dea, name: dea-alpha-lr-1e-3, regime: massive, seeds: 5, steps: 200000, cost_s: 3600,
-     extra: [profile=brax, parallel_envs=16, updates_per_step=2, batch_size=256, alpha_lr=0.001,
+     extra: [profile=brax, kappa_critics=updated, parallel_envs=16, updates_per_step=2, batch_size=256, alpha_lr=0.001,
              checkpoint_every=33334]}

@@ -7,5 +7,5 @@
 name: parity_cpu_ant
 cells:
   - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 3, steps: 3000000, cost_s: 1700,
-     extra: [ensemble_size=2, profile=brax]}
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003]}
   - {task: ant, algo: brax-sac, seeds: 3, steps: 3000000, cost_s: 1900}
