@@ -3,12 +3,13 @@
 Sources, later ones winning: the defaults below < ``configs/profile/<profile>.yaml`` <
 ``configs/regime/<regime>.yaml`` < ``configs/algo/<algo>.yaml`` (where it exists) <
 ``key=value`` overrides: a profile sets the learner's switches, a regime its sizes and step
-sizes, and a regime's own value of a key wins over its profile's (massive: α's step size). OmegaConf merges them (it type-checks each value against the
-dataclass and reads YAML); we turn its errors, and our own range checks, into one-line
-:class:`ConfigError` messages. Each key's facts live beside it (``key(default, "meaning",
-...)``): its one-line meaning (``--help`` and the README read it here), its allowed values,
-whether a resume may change it (``resumable``) and whether it enters a compiled program
-(``program``; the compilation cache's key is made of those).
+sizes, and a regime's own value of a key wins over its profile's (massive: α's step size).
+OmegaConf merges them (it type-checks each value against the dataclass and reads YAML); we
+turn its errors, and our own range checks, into one-line :class:`ConfigError` messages.
+Each key's facts live beside it (``key(default, "meaning", ...)``): its one-line meaning
+(``--help`` and the README read it here), its allowed values, whether a resume may change it
+(``resumable``) and whether it enters a compiled program (``program``; the compilation
+cache's key is made of those).
 
 Two rules fill in what a command leaves out:
 

@@ -207,7 +207,7 @@ def test_the_offline_runner_runs_commands_in_turn_inside_its_budget(tmp_path):
 def test_kernels_per_update_ours_no_more_than_brax_sacs_and_dea_near_sac():
     """The kernel budget, counted in the compiled update programs (the count, not the time, so
     a CPU judges it): our SAC rule launches no more per update than Brax SAC's own update, and
-    DEA with ten critics (the κ̄, κ steps and their two critic passes included) at most a third
+    DEA with ten critics (the κ̄ and κ steps included) at most a third
     more than the SAC rule with two. Nor does our SAC rule do more arithmetic (XLA's FLOP count;
     one more critic pass would add a tenth at these widths), and DEA's is over three times it
     (ten critics; the massive preset's κ steps reuse the critic step's passes)."""

@@ -33,3 +33,8 @@ cells:
   - {task: hopper, algo: dea, name: dea-alpha-lr-1e-3, regime: massive, seeds: 5, steps: 200000, cost_s: 3600,
      extra: [profile=brax, kappa_critics=updated, parallel_envs=16, updates_per_step=2, batch_size=256, alpha_lr=0.001,
              checkpoint_every=33334]}
+  # The massive preset as the ant search left it (α's step 1e-3, κ on the critics before the
+  # critic step, profile=brax), at this cell's shape: the CPU's check of the preset on a second
+  # task, against the DEA cell above and the peer.
+  - {task: hopper, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 200000, cost_s: 4300,
+     extra: [parallel_envs=16, updates_per_step=2, batch_size=256, checkpoint_every=33334]}
