@@ -56,11 +56,21 @@ EVALS = 6  # evaluations per cell, the last at the end (the peer's num_evals add
 STOP = threading.Event()  # set by a SIGTERM: cut the running cell, keep it, run no more
 
 
-def load_study(name: str) -> tuple[str, list[dict]]:
+def study_file(name: str) -> Path:
     path = Path(name) if name.endswith(".yaml") else ROOT / "configs" / "study" / f"{name}.yaml"
     if not path.exists():
         choices = sorted(p.stem for p in (ROOT / "configs" / "study").glob("*.yaml"))
         raise SystemExit(f"error: no study {name!r}; choose one of: {', '.join(choices)}")
+    return path
+
+
+def sized_for(name: str) -> str:
+    """The device a study's cells and their ``cost_s`` are sized for: ``gpu`` or ``any``."""
+    return str(yaml.safe_load(study_file(name).read_text()).get("device", "any"))
+
+
+def load_study(name: str) -> tuple[str, list[dict]]:
+    path = study_file(name)
     data = yaml.safe_load(path.read_text())
     cells = [dict(c, name=c.get("name", c["algo"])) for c in data["cells"]]
     for cell in cells:
@@ -452,6 +462,8 @@ def main(argv=None) -> int:
     parser.add_argument("--tar", type=Path, help="pack the cells into this file after every cell")
     parser.add_argument("--import", dest="src", type=Path,
                         help="take the cells of another results root or a --tar into this study's")
+    parser.add_argument("--on-cpu", action="store_true",
+                        help="run the cells of a study sized for a GPU on a machine without one")
     args = parser.parse_args(argv)
     name, cells = load_study(args.study)
     out = args.out or ROOT / "docs" / "results" / name
@@ -468,6 +480,10 @@ def main(argv=None) -> int:
             print(f"{now:8} {label:<34} seeds={cell['seeds']} "
                   f"steps={cell['steps']:,} ~{estimate(out, cell):.0f} s")
         return 0
+    # A GPU study's cells on a CPU run for hours where their estimates say minutes.
+    if sized_for(args.study) == "gpu" and card() == "cpu" and not args.on_cpu:
+        raise SystemExit(f"error: study {name!r} is sized for a GPU (its cost_s are a GPU's) and "
+                         "this machine has none; run it where one is, or pass --on-cpu")
     deadline = time.time() + args.budget
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: STOP.set())
     try:

@@ -314,6 +314,25 @@ def test_only_runs_the_cells_it_names_in_its_order_and_refuses_a_name_the_study_
         study.main([str(spec), "--out", str(tmp_path / "r"), "--list", "--only", "cartpole-balance/td3"])
 
 
+def test_a_study_sized_for_a_gpu_runs_on_a_cpu_only_when_asked_and_lists_anywhere(tmp_path, monkeypatch, capsys):
+    """Its cells' estimates are a GPU's: on a CPU a budget of minutes would start hours of work."""
+    spec = tmp_path / "big.yaml"
+    spec.write_text(json.dumps({"name": "big", "device": "gpu", "cells": [
+        {"task": "cartpole-balance", "algo": "dea", "seeds": 1, "steps": 96, "extra": SMALL}]}))
+    monkeypatch.setattr(study, "card", lambda: "cpu")
+    ran = []
+    monkeypatch.setattr(study, "run_cells", lambda out, cells, deadline, args: ran.append(cells) or 0)
+    with pytest.raises(SystemExit, match="study 'big' is sized for a GPU .* pass --on-cpu"):
+        study.main([str(spec), "--out", str(tmp_path / "r"), "--all"])
+    assert ran == []
+    assert study.main([str(spec), "--out", str(tmp_path / "r"), "--list"]) == 0
+    assert "todo" in capsys.readouterr().out
+    assert study.main([str(spec), "--out", str(tmp_path / "r"), "--all", "--on-cpu"]) == 0 and len(ran) == 1
+    monkeypatch.setattr(study, "card", lambda: "NVIDIA H100 80GB HBM3")
+    assert study.main([str(spec), "--out", str(tmp_path / "r"), "--next"]) == 0 and len(ran) == 2
+    assert study.sized_for("massive") == "gpu" and study.sized_for("parity_cpu") == "any"
+
+
 def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
     """A queued GPU call that dies on a misspelt key wastes the call: each cell of ours in
     ``configs/study/*.yaml`` makes a command whose settings load as a checked Config, and

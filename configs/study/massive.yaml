@@ -5,6 +5,7 @@
 # (profile=none: our, the paper's, switches; alpha_lr=0.0003, kappa_critics=updated: before the
 # search below chose 1e-3 and pre_update), so that it runs again as it ran.
 name: massive
+device: gpu  # cost_s are a GPU's: on a machine without one the study runs only with --on-cpu
 cells:
   - {task: ant, algo: dea, regime: massive, seeds: 5, steps: 3000000, cost_s: 200,
      extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated]}
