@@ -333,6 +333,11 @@ def test_a_study_sized_for_a_gpu_runs_on_a_cpu_only_when_asked_and_lists_anywher
     assert study.sized_for("massive") == "gpu" and study.sized_for("parity_cpu") == "any"
 
 
+def run_settings(command: list[str]) -> list[str]:
+    """The ``key=value`` settings of a cell's ``dea_mjx.run`` command, its output folder aside."""
+    return [a for a in command[command.index("dea_mjx.run") + 1:] if not a.startswith("out_dir=")]
+
+
 def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
     """A queued GPU call that dies on a misspelt key wastes the call: each cell of ours in
     ``configs/study/*.yaml`` makes a command whose settings load as a checked Config, and
@@ -348,8 +353,7 @@ def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
             if cell["algo"] == "brax-sac":
                 assert get_task(cell["task"]) is not None, (spec.name, cell)
                 continue
-            settings = args[args.index("dea_mjx.run") + 1:]
-            cfg = load_config([s for s in settings if not s.startswith("out_dir=")])
+            cfg = load_config(run_settings(args))
             assert cfg.env == cell["task"] and cfg.algo == cell["algo"], (spec.name, cell)
 
 
@@ -375,9 +379,7 @@ def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
             if cell["algo"] == "brax-sac" or not (run / "cell.json").exists():
                 continue
             ran = yaml.safe_load((run / "config.yaml").read_text())
-            args = study.command(cell, run)
-            now = load_config([a for a in args[args.index("dea_mjx.run") + 1:]
-                               if not a.startswith("out_dir=")]).to_dict()
+            now = load_config(run_settings(study.command(cell, run))).to_dict()
             changed = {k: (ran[k], now[k]) for k in ran.keys() & now.keys()
                        if k not in HOST_ONLY and k not in UNREAD[cell["algo"]]
                        and (tuple(ran[k]) if isinstance(ran[k], list) else ran[k]) != now[k]}
