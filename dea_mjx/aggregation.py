@@ -21,10 +21,12 @@ def disagreement(q: jax.Array) -> jax.Array:
     """Ensemble disagreement δ({q_i}) = (1 / C(N, 2)) Σ_{i>j} |q_i − q_j| (paper, Sec. 5).
 
     Summed over the member pairs directly: for the ensembles a critic has (N of 2 to a few
-    tens) the N² differences are one elementwise pass that fuses with its neighbours, where a
-    sort would be a kernel of its own (and a gather in the backward pass). The result is
-    exactly 0 (and finite) when all members agree; for N = 2 it is |q₁ − q₂| exactly, for
-    larger N the sorted form Σ_k (2k − N + 1) q_(k) / C(N, 2) up to the order of the sum.
+    tens) the N² differences of a broadcast, the pairs i < j kept by a constant mask, are one
+    elementwise pass and one reduction that fuse with their neighbours, where a sort would be
+    a kernel of its own, and picking the pairs by index a gather (a scatter in the backward
+    pass). The result is exactly 0 (and finite) when all members agree; for N = 2 it is
+    |q₁ − q₂| exactly, for larger N the sorted form Σ_k (2k − N + 1) q_(k) / C(N, 2) up to the
+    order of the sum.
 
     At a tie (q_i = q_j, i < j) the later member counts as the larger, as a stable sort ranks
     them: the gradient, subgradients at ties included, is the sorted form's, (2k − N + 1) /
@@ -33,10 +35,10 @@ def disagreement(q: jax.Array) -> jax.Array:
     n = q.shape[0]
     if n < 2:
         raise ValueError(f"disagreement needs an ensemble of at least 2 members, got N={n}")
-    i, j = np.triu_indices(n, k=1)  # every pair once (i < j), as static indices
-    gap = q[j] - q[i]
+    gap = q[None, :] - q[:, None]  # gap[i, j] = q_j − q_i, every ordered pair
     gap = jnp.where(gap >= 0, gap, -gap)  # |gap|, with the derivative +1 at a tie
-    return gap[0] if n == 2 else jnp.sum(gap, axis=0) / (n * (n - 1) / 2.0)
+    upper = np.triu(np.ones((n, n), bool), k=1).reshape((n, n) + (1,) * (q.ndim - 1))  # i < j
+    return jnp.sum(jnp.where(upper, gap, 0.0), axis=(0, 1)) / (n * (n - 1) / 2.0)
 
 
 def dea(q: jax.Array, kappa: jax.Array) -> jax.Array:
