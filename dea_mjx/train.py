@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import flax.struct
 import jax
 import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
 
 from dea_mjx.learner import Batch, LearnerState, make_learner
 from dea_mjx.networks import deterministic_action, sample_action
@@ -124,26 +125,29 @@ def make_core(cfg, obs_size: int, action_size: int, axis_name: str | None = None
         batches = jax.tree.map(lambda x: x.reshape((updates, batch_size) + x.shape[1:]), rows)
 
         # The metrics are summed in the loop's carry rather than stacked per update and
-        # averaged after it: the same means without writing U rows of every metric.
+        # averaged after it: the same means without writing U rows of every metric. They are
+        # summed as one flat vector: one addition per update, where a sum per metric is a
+        # kernel of its own on a GPU.
+        keys = jax.random.split(k_update, updates)
+        shapes = jax.eval_shape(lambda s, xs: learner.update(s, *xs)[1], state.learner,
+                                jax.tree.map(lambda x: x[0], (batches, keys)))
+        zeros, unflatten = ravel_pytree(jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes))
+
         def one_update(carry, inputs):
             learner_state, sums = carry
             if replay.uses_td:
                 learner_state, metrics, td = learner.update_td(learner_state, *inputs)
             else:  # the TD errors are not even collected
                 (learner_state, metrics), td = learner.update(learner_state, *inputs), None
-            return (learner_state, jax.tree.map(jnp.add, sums, metrics)), td
+            return (learner_state, sums + ravel_pytree(metrics)[0]), td
 
-        keys = jax.random.split(k_update, updates)
-        shapes = jax.eval_shape(lambda s, xs: learner.update(s, *xs)[1], state.learner,
-                                jax.tree.map(lambda x: x[0], (batches, keys)))
-        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
         # ``update_unroll``: on a GPU each iteration of a loop copies its predicate to the host and
         # waits for it; unrolled, the U updates are one straight-line program. The default, 1,
         # keeps the loop at every U (U = 1 included).
         unroll = True if 1 < updates <= cfg.update_unroll else cfg.update_unroll
         (learner_state, sums), td = jax.lax.scan(one_update, (state.learner, zeros), (batches, keys),
                                                  unroll=unroll)
-        metrics = jax.tree.map(lambda x: x / updates, sums)
+        metrics = unflatten(sums / updates)
         replay_state = state.replay
         if replay.uses_td:
             replay_state = replay.observe(state.replay, picked, td.reshape(-1))

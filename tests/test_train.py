@@ -245,3 +245,36 @@ def test_unrolled_updates_learn_what_the_loop_learns(tmp_path):
                     continue
                 rtol = 1e-2 if key.startswith("kappa/") and key.endswith("_loss") else 1e-5
                 np.testing.assert_allclose(unrolled[key], value, rtol=rtol, atol=1e-6, err_msg=(unroll, key))
+
+
+def test_a_chunks_metrics_are_the_mean_of_its_updates_metrics():
+    # learn sums the U updates' metrics in one flat vector in the scan's carry; the result is
+    # each metric's mean over the U updates as the learner computes them one by one.
+    from dea_mjx.bench.counts import batches
+    from dea_mjx.learner import make_learner
+    from dea_mjx.replay import REPLAYS
+    from dea_mjx.train import make_core
+
+    obs_size, act_size, updates, batch = 5, 2, 3, 16
+    cfg = load_config(["env=cartpole-balance", "algo=dea", "ensemble_size=3", "hidden_sizes=[16,16]",
+                       f"batch_size={batch}", f"updates_per_step={updates}", "buffer_size=64",
+                       "normalize_obs=false", "parallel_envs=2"])
+    core, learner = make_core(cfg, obs_size, act_size), make_learner(cfg, obs_size, act_size)
+    state = core.init_state(jax.random.PRNGKey(0), None, jnp.zeros((1, obs_size)))
+    rows = jax.tree.map(lambda x: x[0], batches(64, 1, obs_size, act_size))  # 64 random rows
+    replay = REPLAYS[cfg.replay]
+    state = state.replace(replay=replay.add(state.replay, rows))
+    key = jax.random.PRNGKey(2)
+    _, metrics = jax.jit(core.learn)(state, key)
+
+    k_sample, k_update = jax.random.split(key)
+    drawn, _ = replay.sample(state.replay, k_sample, updates * batch)
+    learner_state, by_update = state.learner, []
+    for i, update_key in enumerate(jax.random.split(k_update, updates)):
+        minibatch = jax.tree.map(lambda x: x[i * batch:(i + 1) * batch], drawn)
+        learner_state, one = jax.jit(learner.update)(learner_state, minibatch, update_key)
+        by_update.append(one)
+    assert metrics.keys() == by_update[0].keys() and "kappa/bar" in metrics
+    for name, value in metrics.items():
+        want = np.mean([float(m[name]) for m in by_update])
+        np.testing.assert_allclose(float(value), want, rtol=1e-4, atol=1e-6, err_msg=name)
