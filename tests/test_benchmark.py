@@ -130,6 +130,35 @@ ENTRY %main (x: f32[4]) -> f32[] {
     assert counts["entry"] == 1  # the reduce
     assert counts["largest_loop_body"] == 2
     assert counts["largest_loop_body_by_opcode"] == {"fusion": 1, "custom-call": 1}
+    assert kernels.body_kernels(hlo) == {"kernels": 2, "by_kind": {"f": 1, "g": 1}, "scalar_sums": 0}
+
+
+def test_the_kept_programs_kernels_by_kind_count_the_loops_scalar_running_sums(tmp_path, capsys):
+    """A loop body with a GEMM fusion, a scalar running sum of the loop's own code, and a
+    scalar addition inside a gradient (not a running sum), read from a gzipped kept file."""
+    import gzip
+
+    from dea_mjx.bench.hlo import main as read_kept
+
+    body = (
+        '%body (t: (f32[], f32[4,4])) -> (f32[], f32[4,4]) {\n'
+        '  %t = (f32[], f32[4,4]{1,0}) parameter(0)\n'
+        '  %gemm_fusion_dot.3 = f32[4,4]{1,0} fusion(%t), kind=kCustom, calls=%c\n'
+        '  %loop_add_fusion.7 = f32[] fusion(%t), kind=kLoop, calls=%d, metadata={op_name="jit(f)/while/body/eval_jaxpr/add"}\n'
+        '  %loop_add_fusion.8 = f32[] fusion(%t), kind=kLoop, calls=%e, metadata={op_name="jit(f)/while/body/eval_jaxpr/jvp()/add"}\n'
+        '  ROOT %r = (f32[], f32[4,4]{1,0}) tuple(%loop_add_fusion.7, %gemm_fusion_dot.3)\n'
+        '}\n'
+        'ENTRY %main (x: (f32[], f32[4,4])) -> (f32[], f32[4,4]) {\n'
+        '  %x = (f32[], f32[4,4]{1,0}) parameter(0)\n'
+        '  ROOT %w = (f32[], f32[4,4]{1,0}) while(%x), condition=%cond, body=%body\n'
+        '}\n')
+    assert kernels.body_kernels(body) == {"kernels": 3, "by_kind": {"loop_add_fusion": 2, "gemm_fusion_dot": 1},
+                                          "scalar_sums": 1}
+    path = tmp_path / "ours.hlo.txt.gz"
+    with gzip.open(path, "wt") as fp:
+        fp.write(body)
+    assert read_kept([str(path)]) == 0
+    assert json.loads(capsys.readouterr().out) == {"file": "ours.hlo.txt.gz", **kernels.body_kernels(body)}
 
 
 def test_the_kernel_table_reads_a_gpu_trace_from_its_stream_lines_and_a_cpu_trace_from_xla_threads():
@@ -222,3 +251,14 @@ def test_kernels_per_update_ours_no_more_than_brax_sacs_and_dea_near_sac():
     flops = {r["shape"]: r["flops"] for r in found}
     assert flops["massive sac N=2"] <= flops["massive brax-sac N=2"], flops
     assert flops["massive dea N=10"] > 3 * flops["massive sac N=2"], flops
+
+
+def test_a_kept_program_names_its_source_files_relative_to_where_they_were_imported_from():
+    from pathlib import Path
+
+    from dea_mjx.bench.counts import without_folders
+
+    repo = Path(__file__).resolve().parent.parent
+    hlo = (f'FileNames\n1 "{repo}/dea_mjx/learner.py"\n2 "/some/venv/lib/python3.12/site-packages/flax/linen/linear.py"\n'
+           '3 "<frozen runpy>"\n')
+    assert without_folders(hlo) == 'FileNames\n1 "dea_mjx/learner.py"\n2 "flax/linen/linear.py"\n3 "<frozen runpy>"\n'

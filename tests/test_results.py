@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+from dea_mjx.bench.hlo import read
+
 ROOT = Path(__file__).resolve().parent.parent
 ABSOLUTE = re.compile(r"(?<![\w.])/(?:tmp|root|home|work|Users|private|var/folders)/")
 
@@ -10,9 +12,11 @@ ABSOLUTE = re.compile(r"(?<![\w.])/(?:tmp|root|home|work|Users|private|var/folde
 def test_committed_results_name_no_folder_of_a_machine():
     # A run records where it wrote; a study cell is repointed relative to the repository, and
     # the cache by its setting. A folder of the machine it ran on means neither was done.
-    files = [p for p in (ROOT / "docs").rglob("*") if p.suffix in {".json", ".jsonl", ".yaml", ".md", ".csv", ".log"}]
+    text = {".json", ".jsonl", ".yaml", ".md", ".csv", ".log", ".txt"}
+    files = [p for p in (ROOT / "docs").rglob("*")
+             if p.suffix in text or (p.suffix == ".gz" and Path(p.stem).suffix in text)]
     assert files
-    offenders = [str(p.relative_to(ROOT)) for p in files if ABSOLUTE.search(p.read_text(errors="replace"))]
+    offenders = [str(p.relative_to(ROOT)) for p in files if ABSOLUTE.search(read(p, errors="replace"))]
     assert offenders == []
 
 

@@ -253,7 +253,7 @@ def mode_launches(args, s: Sizes, emit) -> None:
     faithful one) and Brax SAC's own update at the massive preset's sizes."""
     from dea_mjx.bench.counts import update_launch_rows
 
-    for row in update_launch_rows(args.set):
+    for row in update_launch_rows(args.set, hlo=args.hlo):
         emit(row)
 
 
@@ -284,6 +284,7 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
                         "(env_workers and eval_workers; 0 = the envs in the run's own process)")
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--hlo", type=Path, help="a folder for the launches rows' optimised programs (HLO text, gzipped)")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
     modes = args.modes.split(",")

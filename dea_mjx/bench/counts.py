@@ -11,6 +11,11 @@ it): what a kernel count cannot say, how much work the launches do between them.
 
 from __future__ import annotations
 
+import gzip
+import re
+import sys
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 
@@ -84,22 +89,46 @@ def flops(compiled) -> float:
     return float((cost[0] if isinstance(cost, (list, tuple)) else cost)["flops"])
 
 
-def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256)) -> list[dict]:
+def without_folders(hlo: str) -> str:
+    """The program's source file names relative to the folder they were imported from (this
+    repository, a site-packages, the standard library), so a kept program names no folder of
+    the machine that compiled it."""
+    hlo = re.sub(r'"/[^"]*?/(?:site|dist)-packages/', '"', hlo)
+    roots = {str(Path(__file__).resolve().parents[2]), *(p for p in sys.path if p.startswith("/"))}
+    for root in sorted(roots, key=len, reverse=True):
+        hlo = hlo.replace(f'"{root.rstrip("/")}/', '"')
+    return hlo
+
+
+def keep_hlo(folder: Path | None, shape: str, compiled) -> None:
+    """The optimised program's HLO text, gzipped, as ``folder/<shape>.hlo.txt.gz`` (to read
+    what a GPU launched on a machine without one); nothing without ``folder``."""
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+        name = re.sub(r"[^\w]+", "_", shape).strip("_")
+        with gzip.open(folder / f"{name}.hlo.txt.gz", "wt") as fp:
+            fp.write(without_folders(compiled.as_text()))
+
+
+def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256),
+                       hlo: Path | None = None) -> list[dict]:
     """Per update: the launches of ours at each of ``SHAPES`` and of Brax SAC at the massive
     preset's shape, with the count by opcode and the arithmetic (``flops``); ``sets`` are extra
-    settings for ours. The count does not depend on the widths (``hidden``); the time and the
-    arithmetic do."""
+    settings for ours; ``hlo``, a folder for each program's optimised HLO. The count does not
+    depend on the widths (``hidden``); the time and the arithmetic do."""
     platform = jax.default_backend()
     rows = []
     widths = f"hidden_sizes=[{','.join(map(str, hidden))}]"
     for name, (settings, batch, updates) in SHAPES.items():
         compiled = ours_program([*settings, widths, *sets], batch, updates)
+        keep_hlo(hlo, f"ours {name}", compiled)
         counted = launches(compiled.as_text())
         rows.append({"kind": "launches", "side": "ours", "shape": name, "platform": platform,
                      "batch_size": batch, "updates_per_step": updates, "settings": [*settings, *sets],
                      "per_update": counted["largest_loop_body"], "flops": flops(compiled),
                      "by_opcode": counted["largest_loop_body_by_opcode"]})
     compiled = brax_program(512, 8, hidden=hidden)
+    keep_hlo(hlo, "brax massive brax-sac N=2", compiled)
     counted = launches(compiled.as_text())
     rows.append({"kind": "launches", "side": "brax", "shape": "massive brax-sac N=2", "platform": platform,
                  "batch_size": 512, "updates_per_step": 8, "per_update": counted["largest_loop_body"],

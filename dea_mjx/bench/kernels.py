@@ -15,9 +15,36 @@ import jax
 import numpy as np
 
 
-_OPCODE = re.compile(r"^\s*(?:ROOT\s+)?%?[\w.\-]+\s*=\s*(?:\([^=]*?\)|\S+)\s+([\w\-]+)\(")
+_OPCODE = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=\s*(\([^=]*?\)|\S+)\s+([\w\-]+)\(")
 _NOT_LAUNCHED = {"parameter", "constant", "get-tuple-element", "tuple", "bitcast", "while",
                  "conditional", "call", "after-all", "partition-id", "replica-id", "opt-barrier"}
+
+
+def launched(hlo: str) -> tuple[dict[str, list[dict]], str | None, str | None]:
+    """The instructions that run as a kernel of their own, per computation (each as its
+    ``name``, ``opcode``, result ``shape`` and JAX ``op_name``), the entry computation's name
+    and the largest loop body's (see ``launches``)."""
+    inner = set(re.findall(r"(?:calls|to_apply|condition|comparator)=%?([\w.\-]+)", hlo))
+    bodies = set(re.findall(r"body=%?([\w.\-]+)", hlo))
+    for branches in re.findall(r"branch_computations=\{([^}]*)\}", hlo):
+        bodies |= {b.strip().lstrip("%") for b in branches.split(",")}
+    bodies |= set(re.findall(r"(?:true|false)_computation=%?([\w.\-]+)", hlo))
+    per: dict[str, list[dict]] = {}
+    name, entry = None, None
+    for line in hlo.splitlines():
+        head = re.match(r"^(ENTRY\s+)?%?([\w.\-]+)\s.*\{\s*$", line)
+        if head:
+            name = head.group(2)
+            entry = name if head.group(1) else entry
+            per[name] = []
+            continue
+        match = _OPCODE.match(line)
+        if match and name is not None and match.group(3) not in _NOT_LAUNCHED:
+            op_name = re.search(r'op_name="([^"]*)"', line)
+            per[name].append({"name": match.group(1), "opcode": match.group(3), "shape": match.group(2),
+                              "op_name": op_name.group(1) if op_name else ""})
+    loops = sorted((b for b in bodies if b in per and b not in inner), key=lambda b: -len(per[b]))
+    return per, entry, (loops[0] if loops else None)
 
 
 def launches(hlo: str) -> dict:
@@ -28,27 +55,22 @@ def launches(hlo: str) -> dict:
     body, a reduction's or sort's operator or a loop's condition are not counted: they run
     inside another instruction. A ``lax.cond`` branch counts as a loop body here: with U = 1
     the update is the learning branch. Approximate (nested loops, e.g. the PRNG's, count once)."""
-    inner = set(re.findall(r"(?:calls|to_apply|condition|comparator)=%?([\w.\-]+)", hlo))
-    bodies = set(re.findall(r"body=%?([\w.\-]+)", hlo))
-    for branches in re.findall(r"branch_computations=\{([^}]*)\}", hlo):
-        bodies |= {b.strip().lstrip("%") for b in branches.split(",")}
-    bodies |= set(re.findall(r"(?:true|false)_computation=%?([\w.\-]+)", hlo))
-    per: dict[str, collections.Counter] = {}
-    name, entry = None, None
-    for line in hlo.splitlines():
-        head = re.match(r"^(ENTRY\s+)?%?([\w.\-]+)\s.*\{\s*$", line)
-        if head:
-            name = head.group(2)
-            entry = name if head.group(1) else entry
-            per[name] = collections.Counter()
-            continue
-        match = _OPCODE.match(line)
-        if match and name is not None and match.group(1) not in _NOT_LAUNCHED:
-            per[name][match.group(1)] += 1
-    loops = sorted((per[b] for b in bodies if b in per and b not in inner), key=lambda c: -sum(c.values()))
-    body = loops[0] if loops else collections.Counter()
-    return {"entry": sum(per.get(entry, {}).values()), "largest_loop_body": sum(body.values()),
-            "largest_loop_body_by_opcode": dict(body.most_common())}
+    per, entry, body = launched(hlo)
+    by_opcode = collections.Counter(i["opcode"] for i in per.get(body, []))
+    return {"entry": len(per.get(entry, [])), "largest_loop_body": sum(by_opcode.values()),
+            "largest_loop_body_by_opcode": dict(by_opcode.most_common())}
+
+
+def body_kernels(hlo: str) -> dict:
+    """The largest loop body's kernels (one update) by kind, the kind being the kernel's name
+    less its number (XLA names a fusion by its root: ``loop_add_fusion``, ``gemm_fusion_dot``,
+    ``wrapped_transpose``), and how many of them are a single scalar addition in the loop's own
+    code (``while/body/...add`` producing ``f32[]``: a running sum carried by the loop)."""
+    per, _, body = launched(hlo)
+    kernels = per.get(body, [])
+    kinds = collections.Counter(re.sub(r"[.\d]+$", "", k["name"]) for k in kernels)
+    scalar_sums = sum(1 for k in kernels if k["shape"] == "f32[]" and k["op_name"].endswith("while/body/eval_jaxpr/add"))
+    return {"kernels": len(kernels), "by_kind": dict(kinds.most_common()), "scalar_sums": scalar_sums}
 
 
 def read_trace(folder: Path) -> list[dict]:
