@@ -65,6 +65,23 @@ def measured_as_ours(cfg: dict, eval_episodes: int) -> dict:
     return cfg | {"deterministic_eval": True, "num_eval_envs": eval_episodes}
 
 
+def run_config(task, args) -> dict:
+    """Brax SAC's ``train()`` arguments for one run: the preset (its replay size included),
+    measured as ours, then ``--set`` items (values read as JSON) and the size flags."""
+    cfg = measured_as_ours(preset(task), args.eval_episodes)
+    for item in args.set:
+        name, _, value = item.partition("=")
+        try:
+            cfg[name] = json.loads(value)
+        except json.JSONDecodeError:
+            cfg[name] = value
+    for key, value in (("num_timesteps", args.steps), ("num_envs", args.num_envs),
+                       ("num_evals", args.num_evals), ("min_replay_size", args.min_replay)):
+        if value:
+            cfg[key] = value
+    return cfg
+
+
 def our_episodes_return(task, act, seed: int, at: int, episodes: int) -> float:
     """Mean return of ``act(obs, t) -> action`` on the very episodes our evaluation at env step
     ``at`` of seed ``seed`` plays (our eval env, the task's episode length, its reset key)."""
@@ -150,18 +167,7 @@ def main(argv=None) -> int:
     task = get_task(args.env)
     if "mjx" not in task.backends:
         parser.error(f"--env {args.env!r} has no mjx implementation; Brax SAC needs one")
-    cfg = measured_as_ours(preset(task), args.eval_episodes)
-    for item in args.set:
-        name, _, value = item.partition("=")
-        try:
-            cfg[name] = json.loads(value)
-        except json.JSONDecodeError:
-            cfg[name] = value
-    for key, value in (("num_timesteps", args.steps), ("num_envs", args.num_envs),
-                       ("num_evals", args.num_evals), ("min_replay_size", args.min_replay)):
-        if value:
-            cfg[key] = value
-    cfg["max_replay_size"] = min(cfg["max_replay_size"], 1_000_000)  # as ours: 1M rows per seed
+    cfg = run_config(task, args)
     envs = int(cfg["num_envs"])  # our final evaluation: at the first whole vector step past the budget
     eval_at = -(-int(cfg["num_timesteps"]) // envs) * envs
     for i in range(args.seeds):

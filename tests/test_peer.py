@@ -169,3 +169,20 @@ def test_a_run_with_the_brax_profile_trains_on_mjx(tmp_path):
                  "eval_episodes=1", "progress=false", f"out_dir={tmp_path}"]) == 0
     saved = yaml.safe_load((tmp_path / "config.yaml").read_text())
     assert (saved["autoreset"], saved["warmup_actions"], saved["truncation"]) == ("first_state", "policy", "mask")
+
+
+def test_the_peer_keeps_its_presets_replay_unless_a_setting_names_another():
+    # Playground's SAC preset holds 4M rows on the DM Control tasks, as our cells there do;
+    # a study cell that ran with 1M says so with --set.
+    import argparse
+
+    from dea_mjx.peer import run_config
+    from envs import get_task
+
+    def args(*sets):
+        return argparse.Namespace(set=list(sets), steps=0, num_envs=0, num_evals=0, min_replay=0, eval_episodes=10)
+
+    assert run_config(get_task("cheetah-run"), args())["max_replay_size"] == 4_194_304
+    assert run_config(get_task("cheetah-run"), args("max_replay_size=1000000"))["max_replay_size"] == 1_000_000
+    ant = run_config(get_task("ant"), args())
+    assert ant["max_replay_size"] == 1_000_000 and ant["deterministic_eval"] and ant["num_eval_envs"] == 10

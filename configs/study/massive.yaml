@@ -36,7 +36,11 @@ cells:
   # cut attempt scored Brax's default way, the stochastic policy on 128 envs, is kept apart as
   # brax-sac-stochastic.partial). Its seeds run one after another (~170 s per 1M steps on an
   # H100, compilation included) and each finished seed is kept, so the cell may take several calls.
-  - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
+  # Its seeds so far ran with the replay capped at 1M rows (the peer's runner then capped it);
+  # Playground's preset, and our cells on this task, hold 4M: the cell goes on as it ran, and
+  # brax-sac-replay-4m below is the peer at its own preset's replay.
+  - {task: cheetah-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100,
+     extra: {max_replay_size: 1000000}}
   # Our SAC rule with profile=brax (every switch where our learner and Brax's differ set to
   # Brax's: tests/test_peer.py) at the peer's settings: on ant our massive preset's, which the
   # peer's ant cell uses too; on cheetah-run Playground's preset (lr 1e-3 for actor and critics,
@@ -54,7 +58,8 @@ cells:
   # A third task for the massive preset's choice: Playground's walker-run at its SAC preset's
   # shape (as cheetah-run above), the peer with that preset, ours with the massive preset
   # (profile=brax) at the preset's lr 1e-3 and replay.
-  - {task: walker-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100}
+  - {task: walker-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100,
+     extra: {max_replay_size: 1000000}}  # as cheetah-run's: its seeds so far ran with 1M rows
   - {task: walker-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 300, extra: [parallel_envs=128, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
@@ -100,3 +105,12 @@ cells:
      cost_s: 250, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  # On cheetah-run the preset's DEA cell (721, AULC 620) ended below DEA at the profile with α's
+  # step 3e-4 and κ on the updated critics (759, 652): the preset with α's step back at 3e-4
+  # tells which of its two changes moved it (128 envs make 125,000 updates per seed in 2M steps,
+  # 5x ant's 23,437 in 3M, where α's step size should matter little).
+  - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 220, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.0003]}
+  # The peer at its own preset's replay (Playground's 4M rows, as our cells on these tasks).
+  - {task: cheetah-run, algo: brax-sac, name: brax-sac-replay-4m, seeds: 5, steps: 2000000, cost_s: 1100}
+  - {task: walker-run, algo: brax-sac, name: brax-sac-replay-4m, seeds: 5, steps: 2000000, cost_s: 1100}
