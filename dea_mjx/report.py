@@ -270,6 +270,73 @@ def markdown(table: list[dict], ranks: dict) -> str:
     return "\n".join(lines)
 
 
+def colours(env_runs: list[dict]) -> tuple[list[str], dict, dict]:
+    """An env's labels, a colour per label and a line style per label (one per rule), so that
+    every figure of the env draws a run alike."""
+    import matplotlib.pyplot as plt
+
+    labels = sorted({r["label"] for r in env_runs})
+    palette = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors
+    styles = {r["label"]: LINESTYLES.get(r["cfg"]["algo"], "-") for r in env_runs}
+    return labels, dict(zip(labels, palette * 2)), styles
+
+
+def finish(fig, axes, env_runs: list[dict], labels: list[str], colors: dict, styles: dict, path: Path) -> Path:
+    """Grid, env-step ticks and the figure's one legend below its panels; saved as ``path``."""
+    import matplotlib.pyplot as plt
+
+    steps_ticks = plt.FuncFormatter(lambda x, _: f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1e3:g}k")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.xaxis.set_major_formatter(steps_ticks)
+    names = legend_names(env_runs, labels)
+    columns = legend_shape([names[k] for k in labels], fig.get_figwidth())[0]
+    handles = [plt.Line2D([], [], color=colors[k], lw=2, ls=styles[k]) for k in labels]
+    fig.legend(handles, [names[k] for k in labels], loc="outside lower center", ncol=columns, frameon=False)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_metrics(runs: list[dict], keys: list[str], out: Path) -> list[Path]:
+    """One figure per env, ``<env>_metrics.png``: a panel per logged metric of ``keys`` (for
+    example ``alpha/value``, ``actor/entropy``), each label's seed mean and min-max band over
+    env steps. A panel whose values are all positive and span more than a factor of 20 (α
+    does, from its start to its settled value) is drawn on a log scale."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for env in sorted({r["cfg"]["env"] for r in runs}):
+        env_runs = [r for r in runs if r["cfg"]["env"] == env]
+        labels, colors, styles = colours(env_runs)
+        names = legend_names(env_runs, labels)
+        _, legend_rows, width = legend_shape([names[k] for k in labels], max(11, 5.5 * len(keys)))
+        fig, axes = plt.subplots(1, len(keys), figsize=(width, 5.0 + 0.3 * max(0, legend_rows - 3)),
+                                 layout="constrained", squeeze=False)
+        for ax, key in zip(axes[0], keys):
+            drawn = []
+            for label in labels:
+                for steps, values in pooled([r for r in env_runs if r["label"] == label], key):
+                    ax.plot(steps, np.nanmean(values, axis=1), color=colors[label], ls=styles[label])
+                    if values.shape[1] > 1:
+                        ax.fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=colors[label], alpha=0.15)
+                    drawn.append(values[np.isfinite(values)])
+            values = np.concatenate(drawn) if drawn else np.zeros(0)
+            if values.size and values.min() > 0 and values.max() > 20 * values.min():
+                ax.set_yscale("log")
+            ax.set(title=f"{env}: {key} (seed mean, min-max)", xlabel="env steps", ylabel=key)
+        written.append(finish(fig, axes[0], env_runs, labels, colors, styles, out / f"{env}_metrics.png"))
+    return written
+
+
+def logged_keys(runs: list[dict]) -> set[str]:
+    """Every metric some run logged with a value."""
+    return {k for run in runs for row in run["rows"] for k, v in row.items() if v is not None}
+
+
 def plot(runs: list[dict], out: Path) -> list[Path]:
     """One figure per env: eval return, κ̄ and κ per run and seed, atanh κ̄ + atanh κ (under
     Adam both follow one sign signal with opposite signs, so the sum stays near its start),
@@ -283,15 +350,13 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
     written = []
     for env in sorted({r["cfg"]["env"] for r in runs}):
         env_runs = [r for r in runs if r["cfg"]["env"] == env]
-        labels = sorted({r["label"] for r in env_runs})
-        palette = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors
-        colors = dict(zip(labels, palette * 2))
+        labels, colors, styles = colours(env_runs)
         videos = [v for v in (policy_video(r["dir"]) for r in env_runs) if v is not None][:1]
         kappa = any(learns_kappa(r) for r in env_runs)
         panels, width = (4, 20) if kappa else (2, 11)
         width = max(width, 14) if videos else width
         names = legend_names(env_runs, labels)
-        columns, legend_rows, width = legend_shape([names[k] for k in labels], width)
+        _, legend_rows, width = legend_shape([names[k] for k in labels], width)
         grow = 0.3 * max(0, legend_rows - 3)  # room under the panels for a tall legend
         if videos:  # a row of frames of the first run's played-back policy under the curves
             fig = plt.figure(figsize=(width, 9.4 + grow), layout="constrained")
@@ -303,7 +368,7 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
         returns, spread = axes[0], axes[-1]
         for label in labels:
             members = [r for r in env_runs if r["label"] == label]
-            color, style = colors[label], LINESTYLES.get(members[0]["cfg"]["algo"], "-")
+            color, style = colors[label], styles[label]
             for steps, values in pooled(members, "eval/return"):
                 returns.plot(steps, np.nanmean(values, axis=1), color=color, ls=style)
                 if values.shape[1] > 1:  # a band only where there is a spread to show
@@ -318,17 +383,7 @@ def plot(runs: list[dict], out: Path) -> list[Path]:
             axes[1].set(title="DEA κ̄ (solid) and κ (dashed), per seed", xlabel="env steps", ylabel="κ̄, κ")
             axes[2].set(title="atanh κ̄ + atanh κ, per seed", xlabel="env steps", ylabel="ρ̄ + ρ")
         spread.set(title="ensemble disagreement δ (seed mean)", xlabel="env steps", ylabel="mean |Q_i − Q_j|")
-        steps_ticks = plt.FuncFormatter(lambda x, _: f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1e3:g}k")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-            ax.xaxis.set_major_formatter(steps_ticks)
-        styles = {r["label"]: LINESTYLES.get(r["cfg"]["algo"], "-") for r in env_runs}
-        handles = [plt.Line2D([], [], color=colors[k], lw=2, ls=styles[k]) for k in labels]
-        fig.legend(handles, [names[k] for k in labels], loc="outside lower center", ncol=columns, frameon=False)
-        path = out / f"{env}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        written.append(path)
+        written.append(finish(fig, axes, env_runs, labels, colors, styles, out / f"{env}.png"))
     return written
 
 
@@ -419,6 +474,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--until", type=int, metavar="STEPS",
                         help="read each run only up to this many env steps (compare at one budget)")
+    parser.add_argument("--metrics", metavar="KEY,...", type=lambda v: [k for k in v.split(",") if k],
+                        default=[], help="also draw these logged metrics over env steps, a panel each, "
+                        "in <env>_metrics.png (for example alpha/value,actor/entropy)")
     args = parser.parse_args(argv)
     if args.until is not None and args.until <= 0:
         parser.error(f"--until must be a positive number of env steps, got {args.until}")
@@ -435,6 +493,10 @@ def main(argv=None) -> int:
     if args.until is not None:
         runs = [until(run, args.until) for run in runs]
     label_variants(runs)
+    unknown = [k for k in args.metrics if k not in logged_keys(runs) or k in ("env_steps", "time/learning")]
+    if unknown:
+        parser.error(f"--metrics {','.join(unknown)}: no run logged it; they log "
+                     f"{', '.join(sorted(logged_keys(runs) - {'env_steps', 'time/learning'}))}")
     args.out.mkdir(parents=True, exist_ok=True)
     table = summarise(runs)
     ranks = average_ranks(table)
@@ -446,7 +508,7 @@ def main(argv=None) -> int:
         writer = csv.DictWriter(f, fieldnames=list(table[0]) if table else ["env"])
         writer.writeheader()
         writer.writerows(table)
-    plots = plot(runs, args.out)
+    plots = plot(runs, args.out) + (plot_metrics(runs, args.metrics, args.out) if args.metrics else [])
     print(text)
     print(f"wrote {args.out / 'summary.md'}, {args.out / 'summary.csv'} and {len(plots)} plot(s)")
     return 0

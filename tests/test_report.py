@@ -220,3 +220,19 @@ def test_a_legend_of_long_labels_takes_one_column_and_widens_the_figure_to_hold_
     assert short == (3, 2, 20)
     columns, rows, width = report_module.legend_shape(["x" * 160, "y" * 40], 11)
     assert (columns, rows) == (1, 2) and width >= 0.075 * 160  # the longest name fits in one line
+
+
+def test_metrics_draws_a_panel_per_logged_key_and_names_a_key_no_run_logged(report, tmp_path, capsys):
+    base = {"env": "cheetah-run", "seeds": 2, "ensemble_size": 10}
+    rows = [{"env_steps": s, "eval/return": [s / 10, s / 5], "alpha/value": [a, 2 * a], "actor/entropy": [1.0, 2.0]}
+            for s, a in ((100, 0.5), (200, 0.01), (300, 0.005))]
+    write_run(tmp_path / "runs" / "dea", {**base, "algo": "dea"}, rows)
+    write_run(tmp_path / "runs" / "sac", {**base, "algo": "sac", "ensemble_size": 2}, rows)
+    out = tmp_path / "report"
+    assert report.main([str(tmp_path / "runs"), "--out", str(out), "--metrics", "alpha/value,actor/entropy"]) == 0
+    assert (out / "cheetah-run.png").is_file() and (out / "cheetah-run_metrics.png").is_file()
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        report.main([str(tmp_path / "runs"), "--out", str(out), "--metrics", "alpha/value,kappa/bar"])
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "--metrics kappa/bar: no run logged it" in error and "alpha/value" in error
