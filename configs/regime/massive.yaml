@@ -23,7 +23,7 @@ profile: brax
 # target at 2.5M; at 1e-3 at 1.5M), and DEA's κ steps on the critics from before this update's
 # critic step (two ensemble passes fewer per update; on ant it learned at least as well as the
 # literal order, and level with it on the CPU's hopper cell). With both, DEA passed the peer on
-# ant and walker-run's AULC, but on cheetah-run learned less than with α's step at 3e-4 and κ on
-# the updated critics (docs/results.md, massive mode): which of the two, a study cell will say.
+# ant and walker-run's AULC, but on cheetah-run learned less than with α's step at 3e-4 (the
+# cell dea-preset-alpha-lr-3e-4; docs/results.md, massive mode): 1e-3 wins on two tasks of three.
 alpha_lr: 0.001
 kappa_critics: pre_update
