@@ -8,7 +8,8 @@ average ranks per metric as in the paper's Table 3. Plots: learning curves (mean
 band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
 disagreement over training. ``--until STEPS`` reads every run only up to that many env steps,
 so runs of different lengths (a study cell cut short, named by its ``.partial`` folder, beside
-finished ones) compare at one budget.
+finished ones) compare at one budget. Without it, a named ``.partial`` cell is reported on the
+seeds that finished (those with a ``summary.json``), and the others are named as left out.
 """
 
 from __future__ import annotations
@@ -468,6 +469,13 @@ def unfinished_cell(run: Path, named: Path) -> Path | None:
     return None
 
 
+def cut_short(run: Path, named: Path, budget: int | None) -> bool:
+    """A seed of the unfinished cell named on the command line that stopped before its end."""
+    inside = any(p.name.endswith((".partial", ".running")) for p in [run, *run.parents]
+                 if p == named or named in p.parents)
+    return budget is None and inside and not (run / "summary.json").exists()
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run directories (or parents of them)")
@@ -487,6 +495,13 @@ def main(argv=None) -> int:
     run_dirs = sorted(run for run, cell in cells.items() if cell is None)
     for cell in sorted({c for c in cells.values() if c is not None}):
         print(f"skipped unfinished cell {cell} (name the folder itself to report it)")
+    # In a named unfinished cell, a seed cut before its end (no summary.json yet) would pull the
+    # cell's final return towards an earlier step: it is left out unless --until reads every
+    # run to one budget.
+    cut = [run for run in run_dirs if cut_short(run, found[run], args.until)]
+    for run in cut:
+        print(f"left out {run}: cut before its end (no summary.json); --until STEPS reads it to a budget")
+    run_dirs = [run for run in run_dirs if run not in cut]
     if not run_dirs:
         parser.error(f"no finished run (metrics.jsonl) under {', '.join(map(str, args.runs))}")
     runs = [read_run(d) for d in run_dirs]

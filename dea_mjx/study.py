@@ -405,7 +405,7 @@ def fraction(cell_folder: Path) -> float:
 
 def import_cells(out: Path, cells: list[dict], src: Path) -> int:
     """The study's cells found in SRC, copied into OUT where they add to what is there."""
-    taken = 0
+    taken = kept = 0
     with tempfile.TemporaryDirectory() as scratch:
         root = unpacked(src, Path(scratch))
         for cell in cells:
@@ -415,15 +415,17 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
             if found is None:
                 continue
             record = json.loads((found / "cell.json").read_text())
+            if state(out, cell) == "done":  # a tar brings back every cell its tree held
+                kept += 1
+                continue
             if not same_cell(record.get("cell", cell), cell):
                 print(f"study: skip {label} from {src}: it ran as {record.get('cell')}, the study "
                       f"now says {cell}", flush=True)
                 continue
-            here = state(out, cell)
             partial = found.name.endswith(".partial")
             further = fraction(found) > fraction(cell_dir(out, cell, ".partial"))
-            if here == "done" or (partial and here == "partial" and not further):
-                print(f"study: skip {label} from {src}: the one here is {here} and kept", flush=True)
+            if partial and state(out, cell) == "partial" and not further:
+                print(f"study: skip {label} from {src}: the one here is as far or further, kept", flush=True)
                 continue
             target = cell_dir(out, cell, ".partial" if partial else "")
             shutil.rmtree(target, ignore_errors=True)
@@ -436,6 +438,8 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
             print(f"study: imported {label} ({record.get('state')}, {record.get('card')}, "
                   f"{record.get('wall_s')} s) from {src}", flush=True)
             taken += 1
+    if kept:
+        print(f"study: {kept} cell(s) in {src} already done here, kept as they are", flush=True)
     return taken
 
 

@@ -146,8 +146,14 @@ def test_an_unfinished_cell_is_reported_only_when_named(report, tmp_path, capsys
     assert report.main([str(tmp_path / "cheetah-run"), "--out", str(out)]) == 0
     assert "skipped unfinished cell" in capsys.readouterr().out
     assert "brax-sac" not in (out / "summary.md").read_text()
+    (tmp_path / "cheetah-run" / "brax-sac.partial" / "seed_0" / "summary.json").write_text("{}")
+    cut = tmp_path / "cheetah-run" / "brax-sac.partial" / "seed_1"
+    write_run(cut, {**cfg, "algo": "brax-sac", "seed": 1}, [{**rows[0], "env_steps": 50, "eval/return": 1.0}])
+    capsys.readouterr()
     assert report.main([str(tmp_path / "cheetah-run" / "brax-sac.partial"), "--out", str(out)]) == 0
-    assert "brax-sac" in (out / "summary.md").read_text()
+    assert f"left out {cut}: cut before its end" in capsys.readouterr().out
+    brax = next(r for r in csv_rows(out / "summary.csv") if r["algo"] == "brax-sac")
+    assert (brax["seeds"], float(brax["final"])) == ("1", 5.0)  # the finished seed alone
 
 
 def test_the_table_names_the_card_each_cell_ran_on(report, tmp_path):

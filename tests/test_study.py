@@ -261,7 +261,7 @@ def fake_cell(root, cell, state, fraction=1.0, ran_in=None):
     return folder
 
 
-def test_cells_run_elsewhere_are_imported_where_they_add_and_pointed_at_their_new_folder(tmp_path):
+def test_cells_run_elsewhere_are_imported_where_they_add_and_pointed_at_their_new_folder(tmp_path, capsys):
     spec = tmp_path / "tiny.yaml"
     spec.write_text(json.dumps({"name": "tiny", "cells": [
         {"task": "cartpole-balance", "algo": algo, "seeds": 1, "steps": 96} for algo in ("dea", "sac", "redq")]}))
@@ -278,6 +278,7 @@ def test_cells_run_elsewhere_are_imported_where_they_add_and_pointed_at_their_ne
     assert study.main([str(spec), "--out", str(out), "--import", str(tar)]) == 0
     assert [study.state(out, c) for c in (dea, sac, redq)] == ["done", "partial", "done"]
     assert (kept / "metrics.jsonl").read_text() == "mine\n"
+    assert f"1 cell(s) in {tar} already done here, kept as they are" in capsys.readouterr().out
     assert json.loads((out / "cartpole-balance/sac.partial/cell.json").read_text())["fraction"] == 0.6
     moved = out / "cartpole-balance/dea"
     assert not (moved / "checkpoints").exists()
