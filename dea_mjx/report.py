@@ -459,21 +459,15 @@ def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:
 
 
 def unfinished_cell(run: Path, named: Path) -> Path | None:
-    """The unfinished study cell (``*.partial``, or ``*.running``: an attempt under way) between
-    the folder named on the command line and a run folder under it, or None."""
+    """The unfinished study cell (``*.partial``, or ``*.running``: an attempt under way) that
+    holds a run folder, looked for from the run up to the folder named on the command line
+    (that folder included), or None."""
     for parent in [run, *run.parents]:
-        if parent == named:
-            return None
         if parent.name.endswith((".partial", ".running")):
             return parent
+        if parent == named:
+            return None
     return None
-
-
-def cut_short(run: Path, named: Path, budget: int | None) -> bool:
-    """A seed of the unfinished cell named on the command line that stopped before its end."""
-    inside = any(p.name.endswith((".partial", ".running")) for p in [run, *run.parents]
-                 if p == named or named in p.parents)
-    return budget is None and inside and not (run / "summary.json").exists()
 
 
 def main(argv=None) -> int:
@@ -492,13 +486,15 @@ def main(argv=None) -> int:
     # A study cell cut short lives in ``<cell>.partial/`` until it is redone; its seeds are
     # never mixed with finished cells unless that folder itself is named.
     cells = {run: unfinished_cell(run, d) for run, d in found.items()}
-    run_dirs = sorted(run for run, cell in cells.items() if cell is None)
-    for cell in sorted({c for c in cells.values() if c is not None}):
+    unnamed = {run for run, cell in cells.items() if cell not in (None, found[run])}
+    run_dirs = sorted(cells.keys() - unnamed)
+    for cell in sorted({cells[run] for run in unnamed}):
         print(f"skipped unfinished cell {cell} (name the folder itself to report it)")
     # In a named unfinished cell, a seed cut before its end (no summary.json yet) would pull the
     # cell's final return towards an earlier step: it is left out unless --until reads every
     # run to one budget.
-    cut = [run for run in run_dirs if cut_short(run, found[run], args.until)]
+    cut = [run for run in run_dirs if cells[run] is not None and args.until is None
+           and not (run / "summary.json").exists()]
     for run in cut:
         print(f"left out {run}: cut before its end (no summary.json); --until STEPS reads it to a budget")
     run_dirs = [run for run in run_dirs if run not in cut]

@@ -415,7 +415,8 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
             if found is None:
                 continue
             record = json.loads((found / "cell.json").read_text())
-            if state(out, cell) == "done":  # a tar brings back every cell its tree held
+            here = state(out, cell)
+            if here == "done":  # a tar brings back every cell its tree held
                 kept += 1
                 continue
             if not same_cell(record.get("cell", cell), cell):
@@ -424,7 +425,7 @@ def import_cells(out: Path, cells: list[dict], src: Path) -> int:
                 continue
             partial = found.name.endswith(".partial")
             further = fraction(found) > fraction(cell_dir(out, cell, ".partial"))
-            if partial and state(out, cell) == "partial" and not further:
+            if partial and here == "partial" and not further:
                 print(f"study: skip {label} from {src}: the one here is as far or further, kept", flush=True)
                 continue
             target = cell_dir(out, cell, ".partial" if partial else "")
