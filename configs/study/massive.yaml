@@ -114,3 +114,16 @@ cells:
   # The peer at its own preset's replay (Playground's 4M rows, as our cells on these tasks).
   - {task: cheetah-run, algo: brax-sac, name: brax-sac-replay-4m, seeds: 5, steps: 2000000, cost_s: 1100}
   - {task: walker-run, algo: brax-sac, name: brax-sac-replay-4m, seeds: 5, steps: 2000000, cost_s: 1100}
+  # The peer's cheetah-run seeds ran with 1M rows of replay: DEA with the preset at that replay,
+  # like for like with them (the peer at 4M is the cell above).
+  - {task: cheetah-run, algo: dea, name: dea-preset-replay-1m, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000]}
+  # bf16 matmul operands (float32 parameters and accumulation) with the preset: DEA's chunk runs
+  # faster with them (docs/benchmarks.md, bf16 matmuls); the preset takes them only if DEA
+  # learns as well on all three tasks.
+  - {task: ant, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 3000000, cost_s: 90,
+     extra: [matmul_dtype=bfloat16]}
+  - {task: cheetah-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
+  - {task: walker-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
+     cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
