@@ -38,22 +38,26 @@ def until(run: dict, steps: int) -> dict:
     return run | {"rows": [r for r in run["rows"] if r["env_steps"] <= steps]}
 
 
-def card_of(run_dir: Path) -> str | None:
-    """The card a run ran on: its study cell's ``cell.json`` (in the run's folder, or its parent
-    for the peer's seed folders), else the device its ``summary.json`` names; None when neither
-    says; a CPU named with its model and cores where the run's summary records them. A study's
-    cells may run on different cards (or CPUs), and their wall seconds mean nothing side by
-    side without it."""
-    card = None
-    for path, key in ((run_dir / "cell.json", "card"), (run_dir.parent / "cell.json", "card"),
-                      (run_dir / "summary.json", "device_kind")):
-        if path.exists():
-            card = json.loads(path.read_text()).get(key)
-            if card:
-                break
-    if card is None:
-        return None
-    host = json.loads((run_dir / "summary.json").read_text()).get("host") if (run_dir / "summary.json").exists() else None
+def card_of(run_dir: Path) -> tuple[str, ...]:
+    """The card (or cards) a run ran on: its own study cell's ``cell.json`` (every card of its
+    calls, where a cell went on over several), else the device its ``summary.json`` names (the
+    peer's seeds: each ran whole in one call, so a cell's seeds may name different cards), else
+    the cell above its folder; none when none says. A CPU is named with its model and cores
+    where the run's summary records them. A study's cells may run on different cards (or CPUs),
+    and their wall seconds mean nothing side by side without it."""
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    cards = []
+    if (run_dir / "cell.json").exists():
+        cell = json.loads((run_dir / "cell.json").read_text())
+        cards = [call["card"] for call in cell.get("calls", []) if call.get("card")] or [cell.get("card")]
+    if not any(cards):
+        cards = [summary.get("device_kind")]
+    if not any(cards) and (run_dir.parent / "cell.json").exists():
+        cards = [json.loads((run_dir.parent / "cell.json").read_text()).get("card")]
+    return tuple(name_card(card, summary.get("host")) for card in dict.fromkeys(cards) if card)
+
+
+def name_card(card: str, host: dict | None) -> str:
     if card == "cpu" and host:
         return f"cpu ({host['cpu']}, {host['cores']} cores)"
     return card.removeprefix("NVIDIA ")
@@ -224,7 +228,7 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
                       "final": float(np.nanmean(finals)) if finals.size else float("nan"),
                       "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
                       "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
-                      "card": ", ".join(sorted({r["card"] for r in members if r.get("card")})) or "—",
+                      "card": ", ".join(sorted({card for r in members for card in r.get("card", ())})) or "—",
                       "wall_s": cell_wall(members)})
     for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
         target = next((r["final"] for r in table if r["env"] == row["env"] and r["algo"] == peer), None)

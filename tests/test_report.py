@@ -175,6 +175,25 @@ def test_the_table_names_the_card_each_cell_ran_on(report, tmp_path):
     assert "| 5 | H100 80GB HBM3 | 1 |" in report.markdown(table, {})
 
 
+def test_a_cell_run_on_two_cards_names_both(report, tmp_path):
+    """A cell can go on over calls that got different cards: the peer's seeds (each whole in one
+    call) name theirs in their summaries, our cell lists its calls' cards; the row names every
+    card once, not only the last call's."""
+    rows = [{"env_steps": 100, "time/elapsed": 1.0, "eval/return": 5.0}]
+    cfg = {"env": "cheetah-run", "seeds": 1}
+    (tmp_path / "brax-sac").mkdir()
+    (tmp_path / "brax-sac" / "cell.json").write_text(json.dumps({"card": "NVIDIA H100 80GB HBM3"}))
+    for i, card in enumerate(("NVIDIA H200", "NVIDIA H200", "NVIDIA H100 80GB HBM3")):
+        write_run(tmp_path / "brax-sac" / f"seed_{i}", {**cfg, "algo": "brax-sac"}, rows)
+        (tmp_path / "brax-sac" / f"seed_{i}" / "summary.json").write_text(json.dumps({"device_kind": card}))
+    write_run(tmp_path / "dea", {**cfg, "algo": "dea"}, rows)
+    (tmp_path / "dea" / "cell.json").write_text(json.dumps(
+        {"card": "NVIDIA H100 80GB HBM3", "calls": [{"card": "NVIDIA H200"}, {"card": "NVIDIA H100 80GB HBM3"}]}))
+    runs = [report.read_run(p) for p in (*sorted((tmp_path / "brax-sac").glob("seed_*")), tmp_path / "dea")]
+    assert {r["algo"]: r["card"] for r in report.summarise(runs)} == {
+        "brax-sac": "H100 80GB HBM3, H200", "dea": "H100 80GB HBM3, H200"}
+
+
 def test_until_compares_a_cut_cell_with_finished_ones_at_its_budget(report, tmp_path, capsys):
     """A cell cut at 50 steps beside one that ran 100: ``--until 50`` reads both to 50 steps,
     so the finished run's final, AULC and wall seconds are those it had there."""
