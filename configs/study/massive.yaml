@@ -127,3 +127,7 @@ cells:
      cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
   - {task: walker-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
+  # On cheetah-run each of α's step at 3e-4 (766, AULC 659) and the peer's 1M rows of replay (745,
+  # 626) moved DEA with the preset up from 721 (620), neither to the peer's 813: the two together.
+  - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
