@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from dea_mjx.config import CONFIG_DIR, DEFAULTS, SWITCHES
+from dea_mjx.study import calls
 
 
 def read_run(run_dir: Path) -> dict:
@@ -49,7 +50,7 @@ def card_of(run_dir: Path) -> tuple[str, ...]:
     cards = []
     if (run_dir / "cell.json").exists():
         cell = json.loads((run_dir / "cell.json").read_text())
-        cards = [call["card"] for call in cell.get("calls", []) if call.get("card")] or [cell.get("card")]
+        cards = [call.get("card") for call in calls(cell)]
     if not any(cards):
         cards = [summary.get("device_kind")]
     if not any(cards) and (run_dir.parent / "cell.json").exists():

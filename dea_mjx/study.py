@@ -159,7 +159,7 @@ def resumable(out: Path, cell: dict) -> bool:
 
 def calls(record: dict) -> list[dict]:
     """The calls an attempt's record took: its ``calls`` list, or the one call it was."""
-    return record.get("calls", [{k: record[k] for k in ("card", "wall_s", "exit_code", "date")}])
+    return record.get("calls", [{k: record.get(k) for k in ("card", "wall_s", "exit_code", "date")}])
 
 
 def carry_seeds(out: Path, cell: dict, running: Path) -> list[dict]:
