@@ -131,3 +131,7 @@ cells:
   # 626) moved DEA with the preset up from 721 (620), neither to the peer's 813: the two together.
   - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  # The same two changes on walker-run, where α's step at 1e-3 helped (AULC 539 against the
+  # profile's 469): whether one preset for the 128-env tasks can take them.
+  - {task: walker-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
