@@ -54,7 +54,7 @@ def card_of(run_dir: Path) -> tuple[str, ...]:
     if not any(cards):
         cards = [summary.get("device_kind")]
     if not any(cards) and (run_dir.parent / "cell.json").exists():
-        cards = [json.loads((run_dir.parent / "cell.json").read_text()).get("card")]
+        cards = [call.get("card") for call in calls(json.loads((run_dir.parent / "cell.json").read_text()))]
     return tuple(name_card(card, summary.get("host")) for card in dict.fromkeys(cards) if card)
 
 
