@@ -1,9 +1,11 @@
 """The run schema: one frozen dataclass, parsed once at the edge, validated, never mutated.
 
 Sources, later ones winning: the defaults below < ``configs/profile/<profile>.yaml`` <
-``configs/regime/<regime>.yaml`` < ``configs/algo/<algo>.yaml`` (where it exists) <
-``key=value`` overrides: a profile sets the learner's switches, a regime its sizes and step
-sizes, and a regime's own value of a key wins over its profile's (massive: α's step size).
+``configs/regime/<regime>.yaml`` < ``configs/env/`` (the regime's settings for one suite of
+tasks, then for one task) < ``configs/algo/<algo>.yaml`` (where it exists) < ``key=value``
+overrides: a profile sets the learner's switches, a regime its sizes and step sizes, and a
+regime's own value of a key wins over its profile's (massive: α's step size); a task's file
+says where one task learns best with other sizes or step sizes under a regime.
 OmegaConf merges them (it type-checks each value against the dataclass and reads YAML); we
 turn its errors, and our own range checks, into one-line :class:`ConfigError` messages.
 Each key's facts live beside it (``key(default, "meaning", ...)``): its one-line meaning
@@ -49,6 +51,11 @@ class ConfigError(ValueError):
 
 REGIMES = ("interactive", "sample_efficient", "massive")
 PROFILES = ("none", "brax")
+# Suites of tasks with settings of their own under a regime (configs/env/<suite>.yaml), each
+# with the test of a task's membership on its backend; a task's own file is read over its suite's.
+ENV_SUITES: dict[str, Callable[[object, str], bool]] = {
+    "dm_control_suite": lambda task, backend: backend == "mjx" and task.playground_name is not None,
+}
 
 
 def key(default, meaning: str, *, choices: tuple | Callable[[], tuple] | None = None,
@@ -279,18 +286,52 @@ def _resume_base(overrides: dict) -> dict:
     return {**saved, **overrides}  # saved values win over the presets they came from
 
 
+def _task_backend(overrides: dict):
+    """The task a command names and the backend it runs on, or None where either is bad
+    (validate() then names it)."""
+    from envs import TaskError, get_task
+
+    try:
+        task = get_task(str(overrides.get("env", Config.env)))
+        return task, resolve_backend(task, str(overrides.get("backend", "")))
+    except TaskError:
+        return None
+
+
 def _scale_regime(overrides: dict) -> str:
     """The regime a command asks for, by the scale rule when it names none (module docstring)."""
     if "regime" in overrides or int(overrides.get("parallel_envs", 0) or 0) < MASSIVE_ENVS:
         return str(overrides.get("regime", ""))
-    from envs import TaskError, get_task
+    found = _task_backend(overrides)
+    return "massive" if found is not None and found[1].envs_in_program else ""
 
-    try:
-        backend = resolve_backend(get_task(str(overrides.get("env", Config.env))),
-                                  str(overrides.get("backend", "")))
-    except TaskError:
-        return ""  # validate() names the bad env or backend
-    return "massive" if backend.envs_in_program else ""
+
+def env_files(task, backend: str) -> list[Path]:
+    """The ``configs/env/`` files a task reads, in order: its suites', then its own."""
+    names = [suite for suite, member in ENV_SUITES.items() if member(task, backend)] + [task.name]
+    return [path for path in (CONFIG_DIR / "env" / f"{name}.yaml" for name in names) if path.is_file()]
+
+
+def _env_preset(overrides: dict, regime: str) -> dict:
+    """What ``configs/env/`` sets for this command's task under ``regime`` (each file holds one
+    section per regime it changes)."""
+    found = _task_backend(overrides) if regime else None
+    if found is None:
+        return {}
+    preset = {}
+    for path in env_files(found[0], found[1].name):
+        data = OmegaConf.to_container(OmegaConf.load(path)) or {}
+        unknown = set(data) - set(REGIMES)
+        if unknown:
+            raise ConfigError(f"{path.parent.name}/{path.name} has sections {', '.join(sorted(unknown))}; "
+                              f"its sections are regimes: {', '.join(REGIMES)}")
+        for name, section in data.items():
+            bad = set(section or {}) - set(KEYS)
+            if bad:
+                raise ConfigError(f"{path.parent.name}/{path.name} sets unknown keys under {name}: "
+                                  f"{', '.join(sorted(bad))}")
+        preset |= data.get(regime) or {}
+    return preset
 
 
 def load_config(args: list[str] | None = None, base: dict | None = None) -> Config:
@@ -311,7 +352,8 @@ def load_config(args: list[str] | None = None, base: dict | None = None) -> Conf
         if profile:
             layers.append(_load_preset("profile", str(profile), PROFILES))
         if regime:
-            layers.append(preset)
+            # the suite a task belongs to may hang on its backend, which the regime may name
+            layers += [preset, _env_preset({"backend": preset.get("backend", ""), **overrides}, str(regime))]
         layers.append(_load_preset("algo", str(algo), tuple(RULES), optional=True))
         for name, value in overrides.items():  # checked one by one, to name the bad key
             try:
@@ -404,6 +446,7 @@ def help_text() -> str:
               f"  profile= {', '.join(PROFILES)}",
               f"  env=     {', '.join(TASKS)}",
               "", f"an mjx task with parallel_envs >= {MASSIVE_ENVS} and no regime takes regime=massive;",
+              "under a regime a task also reads configs/env/ (its suite's settings, then its own);",
               "resume=true out_dir=RUN continues RUN (only " + CHANGEABLE + " may change).",
               "python -m envs prints the task table (backends, sizes, sources)."]
     return "\n".join(lines)

@@ -68,6 +68,62 @@ def test_the_massive_regime_learns_with_brax_sacs_switches_and_profile_none_undo
     assert faithful.profile == "" and all(getattr(faithful, k) == DEFAULTS[k] for k in SWITCHES)
 
 
+def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_command_line_wins():
+    settings = lambda *args: (lambda c: (c.regime, c.parallel_envs, c.actor_lr, c.alpha_lr, c.buffer_size))(
+        load_config(list(args)))
+    # Playground's tasks: Playground's shape and step sizes (configs/env/dm_control_suite.yaml)
+    assert settings("env=walker-run", "regime=massive") == ("massive", 128, 1e-3, 1e-3, 4_194_304)
+    assert settings("env=humanoid-run", "parallel_envs=128") == ("massive", 128, 1e-3, 1e-3, 4_194_304)
+    # cheetah-run over its suite: α's step 3e-4 and 1M rows (configs/env/cheetah-run.yaml)
+    assert settings("env=cheetah-run", "parallel_envs=128") == ("massive", 128, 1e-3, 3e-4, 1_000_000)
+    assert settings("env=cheetah-run", "regime=massive", "parallel_envs=512", "alpha_lr=0.001") == (
+        "massive", 512, 1e-3, 1e-3, 1_000_000)
+    assert settings("env=ant", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)  # no file
+    # the faithful regimes and a run with no regime read none (the paper's settings for every task)
+    assert settings("env=cheetah-run", "regime=interactive")[2:] == (3e-4, 3e-4, 1_000_000)
+    assert settings("env=cheetah-run", "parallel_envs=8")[1:] == (8, 3e-4, 3e-4, 1_000_000)
+    # the suite is Playground's ports on mjx: on the host backend a task is no member
+    assert settings("env=walker-run", "backend=host", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)
+
+
+def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
+    """configs/env/dm_control_suite.yaml restates Playground's SAC preset for its ports (the one
+    the peer runs): it must say what Playground's says, on every curated Playground task."""
+    pytest.importorskip("mujoco_playground")
+    from mujoco_playground.config import dm_control_suite_params
+
+    from envs import TASKS
+
+    ports = [t for t in TASKS.values() if t.playground_name]
+    assert len(ports) >= 7
+    for task in ports:
+        theirs = dm_control_suite_params.brax_sac_config(task.playground_name)
+        ours = load_config([f"env={task.name}", "backend=mjx", "regime=massive", "algo=sac", "ensemble_size=2"])
+        assert (ours.parallel_envs, ours.batch_size, ours.updates_per_step, ours.warmup_steps,
+                ours.normalize_obs, ours.critic_layer_norm) == (
+            theirs.num_envs, theirs.batch_size, theirs.grad_updates_per_step, theirs.min_replay_size,
+            theirs.normalize_observations, theirs.network_factory.q_network_layer_norm), task.name
+        assert ours.actor_lr == ours.critic_lr == theirs.learning_rate, task.name
+        if task.name != "cheetah-run":  # its own file takes the peer's 1M rows
+            assert ours.buffer_size == theirs.max_replay_size, task.name
+
+
+def test_a_bad_task_file_is_one_line_naming_the_file_and_what_it_may_hold(tmp_path, monkeypatch):
+    from dea_mjx import config
+
+    shutil.copytree(config.CONFIG_DIR, tmp_path / "configs")
+    monkeypatch.setattr(config, "CONFIG_DIR", tmp_path / "configs")
+    (tmp_path / "configs" / "env" / "ant.yaml").write_text("massiv:\n  actor_lr: 0.001\n")
+    with pytest.raises(ConfigError, match=r"env/ant.yaml has sections massiv; its sections are regimes: "):
+        load_config(["env=ant", "regime=massive"])
+    (tmp_path / "configs" / "env" / "ant.yaml").write_text("massive:\n  actor_rate: 0.001\n")
+    with pytest.raises(ConfigError, match=r"env/ant.yaml sets unknown keys under massive: actor_rate$"):
+        load_config(["env=ant", "regime=massive"])
+    with pytest.raises(ConfigError, match=r"actor_rate"):  # a file is checked whole, whichever regime reads it
+        load_config(["env=ant", "backend=mjx", "regime=interactive"])
+    assert load_config(["env=ant", "parallel_envs=2"]).regime == ""  # no regime reads no file
+
+
 def test_header_says_what_runs_and_warns_on_tiny_or_cpu_sized_runs():
     from dea_mjx import parallel
     from dea_mjx.backends import BACKENDS

@@ -1,6 +1,7 @@
 # Massively parallel MJX regime (ours): thousands of envs per seed on one GPU.
 # Batch and updates per vector step follow the Playground DMC SAC preset's shape
 # (batch 512, 8 updates per vector step), with obs normalisation and a LayerNorm critic.
+# A task or suite may set its own values under this regime: configs/env/.
 backend: mjx
 parallel_envs: 1024
 ensemble_size: 10
@@ -24,6 +25,8 @@ profile: brax
 # critic step (two ensemble passes fewer per update; on ant it learned at least as well as the
 # literal order, and level with it on the CPU's hopper cell). With both, DEA passed the peer on
 # ant and walker-run's AULC, but on cheetah-run learned less than with α's step at 3e-4 (the
-# cell dea-preset-alpha-lr-3e-4; docs/results.md, massive mode): 1e-3 wins on two tasks of three.
+# cell dea-preset-alpha-lr-3e-4; docs/results.md, massive mode): 1e-3 wins on two tasks of three,
+# and cheetah-run takes 3e-4 in its own file (configs/env/cheetah-run.yaml). Playground's tasks
+# take Playground's shape and step sizes (configs/env/dm_control_suite.yaml).
 alpha_lr: 0.001
 kappa_critics: pre_update

@@ -24,13 +24,14 @@ cells:
   # learning, against ant/dea above (an option that changes the numerics, off by default).
   - {task: ant, algo: dea, name: dea-bf16, regime: massive, seeds: 5, steps: 3000000,
      cost_s: 130, extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated, matmul_dtype=bfloat16]}
-  # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8.
+  # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8 (the regime's
+  # step sizes 3e-4 and 1M rows of replay, not those cheetah-run's files in configs/env/ now set).
   - {task: cheetah-run, algo: dea, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [profile=none, alpha_lr=0.0003, kappa_critics=updated, parallel_envs=128]}
+     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, kappa_critics=updated, parallel_envs=128]}
   - {task: cheetah-run, algo: sac, regime: massive, seeds: 5, steps: 2000000, cost_s: 450,
-     extra: [profile=none, alpha_lr=0.0003, parallel_envs=128, ensemble_size=2]}
+     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, parallel_envs=128, ensemble_size=2]}
   - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [profile=none, alpha_lr=0.0003, parallel_envs=128]}
+     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, parallel_envs=128]}
   # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3),
   # scored as ours are: the deterministic policy on 10 episodes per seed (dea_mjx.peer; the
   # cut attempt scored Brax's default way, the stochastic policy on 128 envs, is kept apart as
@@ -88,23 +89,27 @@ cells:
   # The massive preset as the search above left it (configs/regime/massive.yaml: profile=brax,
   # α's step 1e-3, κ on the critics before the critic step): DEA on the three tasks against the
   # peer, the SAC rule (N = 2) and REDQ (N = 10, M = 2) beside it. On cheetah-run and walker-run
-  # at Playground's SAC preset's shape and learning rates, as their cells above.
+  # at Playground's SAC preset's shape and learning rates, as their cells above (what
+  # configs/env/dm_control_suite.yaml now sets; each cell names its settings, so that it runs
+  # again as it ran whatever configs/env/ comes to say). On cheetah-run at α's step 1e-3 and 4M
+  # rows: cheetah-run's own settings (configs/env/cheetah-run.yaml) are the cells named
+  # *-preset-alpha-lr-3e-4-replay-1m below.
   - {task: ant, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 90}
   - {task: walker-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   - {task: ant, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
      extra: [ensemble_size=2]}
   - {task: ant, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 140}
   - {task: cheetah-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   - {task: walker-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 250, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   # On cheetah-run the preset's DEA cell (721, AULC 620) ended below DEA at the profile with α's
   # step 3e-4 and κ on the updated critics (759, 652): the preset with α's step back at 3e-4
   # tells which of its two changes moved it (128 envs make 125,000 updates per seed in 2M steps,
@@ -117,14 +122,14 @@ cells:
   # The peer's cheetah-run seeds ran with 1M rows of replay: DEA with the preset at that replay,
   # like for like with them (the peer at 4M is the cell above).
   - {task: cheetah-run, algo: dea, name: dea-preset-replay-1m, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000]}
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.001]}
   # bf16 matmul operands (float32 parameters and accumulation) with the preset: DEA's chunk runs
   # faster with them (docs/benchmarks.md, bf16 matmuls); the preset takes them only if DEA
   # learns as well on all three tasks.
   - {task: ant, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 3000000, cost_s: 90,
      extra: [matmul_dtype=bfloat16]}
   - {task: cheetah-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
+     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16, alpha_lr=0.001]}
   - {task: walker-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
   # On cheetah-run each of α's step at 3e-4 (766, AULC 659) and the peer's 1M rows of replay (745,
@@ -135,3 +140,9 @@ cells:
   # profile's 469): whether one preset for the 128-env tasks can take them.
   - {task: walker-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  # Cheetah-run's own massive settings (configs/env/cheetah-run.yaml: α's step 3e-4, 1M rows of
+  # replay; DEA with them 794, AULC 677, the cell above): the SAC rule and REDQ at the same.
+  - {task: cheetah-run, algo: sac, name: sac-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  - {task: cheetah-run, algo: redq, name: redq-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
