@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 
 from dea_mjx import backends, parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
-from dea_mjx.config import Config, ConfigError
+from dea_mjx.config import Config, ConfigError, env_files
 from dea_mjx.io import POLICY_FILE, host_description, write_atomic, write_json
 from dea_mjx.learner import critic_loop
 from dea_mjx.logger import MetricsLogger, truncate_metrics
@@ -102,6 +102,12 @@ def header(cfg: Config, backend: backends.Backend, spread: parallel.Spread) -> l
              f" | {cfg.algo} N={cfg.ensemble_size} | {cfg.parallel_envs} envs x {cfg.seeds} seeds"
              f" | {cfg.total_steps:,} env steps, {updates:,} updates per seed"
              f" (U={cfg.updates_per_step}, batch {cfg.batch_size}, replay ratio {cfg.replay_ratio:.3g})"]
+    if cfg.regime:  # which presets made these settings, so a task's own is never a surprise
+        from envs import get_task
+
+        files = [f"configs/env/{path.name}" for path in env_files(get_task(cfg.env), backend.name)]
+        lines.append(f"presets: regime={cfg.regime}, profile={cfg.profile or 'none'}"
+                     + "".join(f", {name}" for name in files))
     if updates < 1000:
         lines.append(f"warning: this run makes only {updates} gradient updates per seed; "
                      f"raise total_steps or updates_per_step for a real run")

@@ -84,6 +84,14 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
     assert settings("env=cheetah-run", "parallel_envs=8")[1:] == (8, 3e-4, 3e-4, 1_000_000)
     # the suite is Playground's ports on mjx: on the host backend a task is no member
     assert settings("env=walker-run", "backend=host", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)
+    # the run's header names the files that made its settings
+    from dea_mjx import parallel
+    from dea_mjx.backends import BACKENDS
+    from dea_mjx.runner import header
+
+    cfg = load_config(["env=cheetah-run", "parallel_envs=128"])
+    assert header(cfg, BACKENDS["mjx"], parallel.Spread(cfg, 1))[1] == (
+        "presets: regime=massive, profile=brax, configs/env/dm_control_suite.yaml, configs/env/cheetah-run.yaml")
 
 
 def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
