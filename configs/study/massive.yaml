@@ -146,3 +146,8 @@ cells:
      steps: 2000000, cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   - {task: cheetah-run, algo: redq, name: redq-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  # The update shape on cheetah-run: at 128 envs and U = 8 an env step's transition is read
+  # 32 times (0.0625 updates per transition, the paper's UTD protocols run at 1 and 20), and
+  # ensembles are made for more updates per transition: DEA at cheetah-run's settings with U = 16.
+  - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m-u16, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 380, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003, updates_per_step=16]}
