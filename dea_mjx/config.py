@@ -326,6 +326,8 @@ def _env_preset(overrides: dict, regime: str) -> dict:
             raise ConfigError(f"{path.parent.name}/{path.name} has sections {', '.join(sorted(unknown))}; "
                               f"its sections are regimes: {', '.join(REGIMES)}")
         for name, section in data.items():
+            if not isinstance(section or {}, dict):
+                raise ConfigError(f"{path.parent.name}/{path.name}: {name} must map keys to values, got {section!r}")
             bad = set(section or {}) - set(KEYS)
             if bad:
                 raise ConfigError(f"{path.parent.name}/{path.name} sets unknown keys under {name}: "

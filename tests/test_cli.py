@@ -127,6 +127,10 @@ def test_a_bad_task_file_is_one_line_naming_the_file_and_what_it_may_hold(tmp_pa
     (tmp_path / "configs" / "env" / "ant.yaml").write_text("massive:\n  actor_rate: 0.001\n")
     with pytest.raises(ConfigError, match=r"env/ant.yaml sets unknown keys under massive: actor_rate$"):
         load_config(["env=ant", "regime=massive"])
+    (tmp_path / "configs" / "env" / "ant.yaml").write_text("massive: 0.001\n")
+    with pytest.raises(ConfigError, match=r"env/ant.yaml: massive must map keys to values, got 0.001$"):
+        load_config(["env=ant", "regime=massive"])
+    (tmp_path / "configs" / "env" / "ant.yaml").write_text("massive:\n  actor_rate: 0.001\n")
     with pytest.raises(ConfigError, match=r"actor_rate"):  # a file is checked whole, whichever regime reads it
         load_config(["env=ant", "backend=mjx", "regime=interactive"])
     assert load_config(["env=ant", "parallel_envs=2"]).regime == ""  # no regime reads no file
