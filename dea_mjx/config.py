@@ -306,20 +306,15 @@ def _scale_regime(overrides: dict) -> str:
     return "massive" if found is not None and found[1].envs_in_program else ""
 
 
-def env_files(task, backend: str) -> list[Path]:
-    """The ``configs/env/`` files a task reads, in order: its suites', then its own."""
+def env_presets(task, backend: str, regime: str) -> list[tuple[Path, dict]]:
+    """The ``configs/env/`` files that set something for ``task`` under ``regime``, in order
+    (its suites', then its own), each with what it sets. Each file holds one section per regime
+    it changes and is checked whole, whichever regime reads it."""
     names = [suite for suite, member in ENV_SUITES.items() if member(task, backend)] + [task.name]
-    return [path for path in (CONFIG_DIR / "env" / f"{name}.yaml" for name in names) if path.is_file()]
-
-
-def _env_preset(overrides: dict, regime: str) -> dict:
-    """What ``configs/env/`` sets for this command's task under ``regime`` (each file holds one
-    section per regime it changes)."""
-    found = _task_backend(overrides) if regime else None
-    if found is None:
-        return {}
-    preset = {}
-    for path in env_files(found[0], found[1].name):
+    found = []
+    for path in (CONFIG_DIR / "env" / f"{name}.yaml" for name in names):
+        if not path.is_file():
+            continue
         data = OmegaConf.to_container(OmegaConf.load(path)) or {}
         unknown = set(data) - set(REGIMES)
         if unknown:
@@ -332,8 +327,17 @@ def _env_preset(overrides: dict, regime: str) -> dict:
             if bad:
                 raise ConfigError(f"{path.parent.name}/{path.name} sets unknown keys under {name}: "
                                   f"{', '.join(sorted(bad))}")
-        preset |= data.get(regime) or {}
-    return preset
+        if data.get(regime):
+            found.append((path, data[regime]))
+    return found
+
+
+def _env_preset(overrides: dict, regime: str) -> dict:
+    """What ``configs/env/`` sets for this command's task under ``regime``."""
+    found = _task_backend(overrides) if regime else None
+    if found is None:
+        return {}
+    return {k: v for _, section in env_presets(found[0], found[1].name, regime) for k, v in section.items()}
 
 
 def load_config(args: list[str] | None = None, base: dict | None = None) -> Config:

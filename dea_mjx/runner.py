@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 
 from dea_mjx import backends, parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
-from dea_mjx.config import Config, ConfigError, env_files
+from dea_mjx.config import Config, ConfigError, env_presets
 from dea_mjx.io import POLICY_FILE, host_description, write_atomic, write_json
 from dea_mjx.learner import critic_loop
 from dea_mjx.logger import MetricsLogger, truncate_metrics
@@ -105,7 +105,7 @@ def header(cfg: Config, backend: backends.Backend, spread: parallel.Spread) -> l
     if cfg.regime:  # which presets made these settings, so a task's own is never a surprise
         from envs import get_task
 
-        files = [f"configs/env/{path.name}" for path in env_files(get_task(cfg.env), backend.name)]
+        files = [f"configs/env/{path.name}" for path, _ in env_presets(get_task(cfg.env), backend.name, cfg.regime)]
         lines.append(f"presets: regime={cfg.regime}, profile={cfg.profile or 'none'}"
                      + "".join(f", {name}" for name in files))
     if updates < 1000:

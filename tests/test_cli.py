@@ -92,6 +92,8 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
     cfg = load_config(["env=cheetah-run", "parallel_envs=128"])
     assert header(cfg, BACKENDS["mjx"], parallel.Spread(cfg, 1))[1] == (
         "presets: regime=massive, profile=brax, configs/env/dm_control_suite.yaml, configs/env/cheetah-run.yaml")
+    cfg = load_config(["env=cheetah-run", "regime=interactive"])  # cheetah-run.yaml sets nothing for it
+    assert header(cfg, BACKENDS["host"], parallel.Spread(cfg, 1))[1] == "presets: regime=interactive, profile=none"
 
 
 def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
