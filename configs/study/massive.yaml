@@ -151,3 +151,7 @@ cells:
   # ensembles are made for more updates per transition: DEA at cheetah-run's settings with U = 16.
   - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m-u16, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 380, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003, updates_per_step=16]}
+  # The same question on walker-run, at its own settings (the walker-run preset cell: α's step
+  # 1e-3, 4M rows), where all three rules end level with the peer (642-660 against 650) at U = 8.
+  - {task: walker-run, algo: dea, name: dea-preset-u16, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 480, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, updates_per_step=16]}
