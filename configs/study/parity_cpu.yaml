@@ -38,3 +38,8 @@ cells:
   # task, against the DEA cell above and the peer.
   - {task: hopper, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 200000, cost_s: 4300,
      extra: [parallel_envs=16, updates_per_step=2, batch_size=256, checkpoint_every=33334]}
+  # The update shape's other way: twice the updates per vector step (U = 4, a transition read 64
+  # times), against dea-preset above (U = 2, 32 times: the reads of cheetah-run's 128 envs at U = 8
+  # and batch 512): the CPU's proxy for the GPU cells *-u16. Three seeds, to fit a session.
+  - {task: hopper, algo: dea, name: dea-preset-u4, regime: massive, seeds: 3, steps: 200000, cost_s: 5000,
+     extra: [parallel_envs=16, updates_per_step=4, batch_size=256, checkpoint_every=33334]}
