@@ -74,10 +74,13 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
     # Playground's tasks: Playground's shape and step sizes (configs/env/dm_control_suite.yaml)
     assert settings("env=walker-run", "regime=massive") == ("massive", 128, 1e-3, 1e-3, 4_194_304)
     assert settings("env=humanoid-run", "parallel_envs=128") == ("massive", 128, 1e-3, 1e-3, 4_194_304)
-    # cheetah-run over its suite: α's step 3e-4 and 1M rows (configs/env/cheetah-run.yaml)
+    # cheetah-run over its suite: α's step 3e-4, 1M rows and U = 16 (configs/env/cheetah-run.yaml)
     assert settings("env=cheetah-run", "parallel_envs=128") == ("massive", 128, 1e-3, 3e-4, 1_000_000)
     assert settings("env=cheetah-run", "regime=massive", "parallel_envs=512", "alpha_lr=0.001") == (
         "massive", 512, 1e-3, 1e-3, 1_000_000)
+    updates = lambda *args: load_config(list(args)).updates_per_step
+    assert updates("env=cheetah-run", "regime=massive") == 16 and updates("env=walker-run", "regime=massive") == 8
+    assert updates("env=cheetah-run", "regime=massive", "updates_per_step=4") == 4
     assert settings("env=ant", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)  # no file
     # the faithful regimes and a run with no regime read none (the paper's settings for every task)
     assert settings("env=cheetah-run", "regime=interactive")[2:] == (3e-4, 3e-4, 1_000_000)
@@ -96,6 +99,16 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
     assert header(cfg, BACKENDS["host"], parallel.Spread(cfg, 1))[1] == "presets: regime=interactive, profile=none"
 
 
+def own_of(task):
+    """What configs/env/<task>.yaml sets under the massive regime (nothing without the file)."""
+    import yaml
+
+    from dea_mjx import config
+
+    path = config.CONFIG_DIR / "env" / f"{task}.yaml"
+    return yaml.safe_load(path.read_text()).get("massive", {}) if path.exists() else {}
+
+
 def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
     """configs/env/dm_control_suite.yaml restates Playground's SAC preset for its ports (the one
     the peer runs): it must say what Playground's says, on every curated Playground task."""
@@ -109,13 +122,16 @@ def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
     for task in ports:
         theirs = dm_control_suite_params.brax_sac_config(task.playground_name)
         ours = load_config([f"env={task.name}", "backend=mjx", "regime=massive", "algo=sac", "ensemble_size=2"])
-        assert (ours.parallel_envs, ours.batch_size, ours.updates_per_step, ours.warmup_steps,
-                ours.normalize_obs, ours.critic_layer_norm) == (
-            theirs.num_envs, theirs.batch_size, theirs.grad_updates_per_step, theirs.min_replay_size,
-            theirs.normalize_observations, theirs.network_factory.q_network_layer_norm), task.name
-        assert ours.actor_lr == ours.critic_lr == theirs.learning_rate, task.name
-        if task.name != "cheetah-run":  # its own file takes the peer's 1M rows
-            assert ours.buffer_size == theirs.max_replay_size, task.name
+        own = own_of(task.name)  # a task's own file over the suite's (cheetah-run's: 1M rows, U = 16)
+        pairs = {"parallel_envs": theirs.num_envs, "batch_size": theirs.batch_size,
+                 "updates_per_step": theirs.grad_updates_per_step, "warmup_steps": theirs.min_replay_size,
+                 "normalize_obs": theirs.normalize_observations,
+                 "critic_layer_norm": theirs.network_factory.q_network_layer_norm,
+                 "actor_lr": theirs.learning_rate, "critic_lr": theirs.learning_rate,
+                 "buffer_size": theirs.max_replay_size}
+        for key, value in pairs.items():
+            assert getattr(ours, key) == own.get(key, value), (task.name, key)
+    assert {"buffer_size", "updates_per_step"} <= set(own_of("cheetah-run"))
 
 
 def test_a_bad_task_file_is_one_line_naming_the_file_and_what_it_may_hold(tmp_path, monkeypatch):

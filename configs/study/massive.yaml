@@ -27,11 +27,11 @@ cells:
   # cheetah-run at the Playground SAC preset's shape: 128 envs, batch 512, U = 8 (the regime's
   # step sizes 3e-4 and 1M rows of replay, not those cheetah-run's files in configs/env/ now set).
   - {task: cheetah-run, algo: dea, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, kappa_critics=updated, parallel_envs=128]}
+     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, kappa_critics=updated, parallel_envs=128, updates_per_step=8]}
   - {task: cheetah-run, algo: sac, regime: massive, seeds: 5, steps: 2000000, cost_s: 450,
-     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, parallel_envs=128, ensemble_size=2]}
+     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, parallel_envs=128, updates_per_step=8, ensemble_size=2]}
   - {task: cheetah-run, algo: redq, regime: massive, seeds: 5, steps: 2000000, cost_s: 500,
-     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, parallel_envs=128]}
+     extra: [profile=none, alpha_lr=0.0003, actor_lr=0.0003, critic_lr=0.0003, parallel_envs=128, updates_per_step=8]}
   # The peer with Playground's own CheetahRun preset (128 envs, batch 512, U = 8, lr 1e-3),
   # scored as ours are: the deterministic policy on 10 episodes per seed (dea_mjx.peer; the
   # cut attempt scored Brax's default way, the stochastic policy on 128 envs, is kept apart as
@@ -50,12 +50,12 @@ cells:
   - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003]}
   - {task: cheetah-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 180, extra: [parallel_envs=128, ensemble_size=2, profile=brax, alpha_lr=0.0003, actor_lr=0.001, critic_lr=0.001]}
+     cost_s: 180, extra: [parallel_envs=128, updates_per_step=8, ensemble_size=2, profile=brax, alpha_lr=0.0003, actor_lr=0.001, critic_lr=0.001]}
   # DEA (N = 10) with the same profile: the aggregation rule the only difference from the row above.
   - {task: ant, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 3000000, cost_s: 140,
      extra: [profile=brax, alpha_lr=0.0003, kappa_critics=updated]}
   - {task: cheetah-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 290, extra: [parallel_envs=128, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 290, extra: [parallel_envs=128, updates_per_step=8, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   # A third task for the massive preset's choice: Playground's walker-run at its SAC preset's
   # shape (as cheetah-run above), the peer with that preset, ours with the massive preset
   # (profile=brax) at the preset's lr 1e-3 and replay.
@@ -98,59 +98,59 @@ cells:
   - {task: walker-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
+     cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   - {task: ant, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
      extra: [ensemble_size=2]}
   - {task: ant, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 140}
   - {task: cheetah-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
+     cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   - {task: walker-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 250, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
+     cost_s: 200, extra: [parallel_envs=128, updates_per_step=8, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   # On cheetah-run the preset's DEA cell (721, AULC 620) ended below DEA at the profile with α's
   # step 3e-4 and κ on the updated critics (759, 652): the preset with α's step back at 3e-4
   # tells which of its two changes moved it (128 envs make 125,000 updates per seed in 2M steps,
   # 5x ant's 23,437 in 3M, where α's step size should matter little).
   - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 220, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.0003]}
+     cost_s: 220, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.0003]}
   # The peer at its own preset's replay (Playground's 4M rows, as our cells on these tasks).
   - {task: cheetah-run, algo: brax-sac, name: brax-sac-replay-4m, seeds: 5, steps: 2000000, cost_s: 1100}
   - {task: walker-run, algo: brax-sac, name: brax-sac-replay-4m, seeds: 5, steps: 2000000, cost_s: 1100}
   # The peer's cheetah-run seeds ran with 1M rows of replay: DEA with the preset at that replay,
   # like for like with them (the peer at 4M is the cell above).
   - {task: cheetah-run, algo: dea, name: dea-preset-replay-1m, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.001]}
+     cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.001]}
   # bf16 matmul operands (float32 parameters and accumulation) with the preset: DEA's chunk runs
   # faster with them (docs/benchmarks.md, bf16 matmuls); the preset takes them only if DEA
   # learns as well on all three tasks.
   - {task: ant, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 3000000, cost_s: 90,
      extra: [matmul_dtype=bfloat16]}
   - {task: cheetah-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16, alpha_lr=0.001]}
+     cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16, alpha_lr=0.001]}
   - {task: walker-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
   # On cheetah-run each of α's step at 3e-4 (766, AULC 659) and the peer's 1M rows of replay (745,
   # 626) moved DEA with the preset up from 721 (620), neither to the peer's 813: the two together.
   - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
-     steps: 2000000, cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+     steps: 2000000, cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   # The same two changes on walker-run, where α's step at 1e-3 helped (AULC 539 against the
   # profile's 469): whether one preset for the 128-env tasks can take them.
   - {task: walker-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
-  # Cheetah-run's own massive settings (configs/env/cheetah-run.yaml: α's step 3e-4, 1M rows of
-  # replay; DEA with them 794, AULC 677, the cell above): the SAC rule and REDQ at the same.
-  - {task: cheetah-run, algo: sac, name: sac-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
-     steps: 2000000, cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
-  - {task: cheetah-run, algo: redq, name: redq-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
-     steps: 2000000, cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   # The update shape on cheetah-run: at 128 envs and U = 8 an env step's transition is read
   # 32 times (0.0625 updates per transition, the paper's UTD protocols run at 1 and 20), and
   # ensembles are made for more updates per transition: DEA at cheetah-run's settings with U = 16.
   - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m-u16, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 380, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003, updates_per_step=16]}
+  # Cheetah-run's own massive settings (configs/env/cheetah-run.yaml: α's step 3e-4, 1M rows of
+  # replay, U = 16; DEA with them 850, AULC 746, the cell above): the SAC rule and REDQ at the same.
+  - {task: cheetah-run, algo: sac, name: sac-preset-alpha-lr-3e-4-replay-1m-u16, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 280, extra: [parallel_envs=128, updates_per_step=16, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  - {task: cheetah-run, algo: redq, name: redq-preset-alpha-lr-3e-4-replay-1m-u16, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 364, extra: [parallel_envs=128, updates_per_step=16, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   # The same question on walker-run, at its own settings (the walker-run preset cell: α's step
   # 1e-3, 4M rows), where all three rules end level with the peer (642-660 against 650) at U = 8.
   - {task: walker-run, algo: dea, name: dea-preset-u16, regime: massive, seeds: 5,
