@@ -26,7 +26,8 @@ profile: brax
 # literal order, and level with it on the CPU's hopper cell). With both, DEA passed the peer on
 # ant and walker-run's AULC, but on cheetah-run learned less than with α's step at 3e-4 (the
 # cell dea-preset-alpha-lr-3e-4; docs/results.md, massive mode): 1e-3 wins on two tasks of three,
-# and cheetah-run takes 3e-4 in its own file (configs/env/cheetah-run.yaml). Playground's tasks
+# and cheetah-run takes 3e-4 in its own file (configs/env/cheetah-run.yaml, with 1M rows and
+# 16 updates per vector step, where DEA passes the peer). Playground's tasks
 # take Playground's shape and step sizes (configs/env/dm_control_suite.yaml).
 alpha_lr: 0.001
 kappa_critics: pre_update
