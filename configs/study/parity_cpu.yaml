@@ -43,3 +43,6 @@ cells:
   # and batch 512): the CPU's proxy for the GPU cells *-u16. Three seeds, to fit a session.
   - {task: hopper, algo: dea, name: dea-preset-u4, regime: massive, seeds: 3, steps: 200000, cost_s: 5000,
      extra: [parallel_envs=16, updates_per_step=4, batch_size=256, checkpoint_every=33334]}
+  # The peer at the same U = 4: whether Brax SAC uses the extra updates as DEA does.
+  - {task: hopper, algo: brax-sac, name: brax-sac-u4, seeds: 3, steps: 200000, cost_s: 1800,
+     extra: {num_envs: 16, grad_updates_per_step: 4, batch_size: 256}}
