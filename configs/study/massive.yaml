@@ -151,6 +151,12 @@ cells:
      steps: 2000000, cost_s: 280, extra: [parallel_envs=128, updates_per_step=16, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   - {task: cheetah-run, algo: redq, name: redq-preset-alpha-lr-3e-4-replay-1m-u16, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 364, extra: [parallel_envs=128, updates_per_step=16, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  # The peer at the same U = 16 (its cheetah-run seeds' 1M rows): on the CPU's hopper cell Brax SAC
+  # used twice the updates as DEA did (parity_cpu/hopper/brax-sac-u4), so whether DEA's lead at
+  # U = 16 holds against the peer at U = 16 is this cell's question. Seeds one after another:
+  # about three calls.
+  - {task: cheetah-run, algo: brax-sac, name: brax-sac-u16, seeds: 5, steps: 2000000, cost_s: 1700,
+     extra: {max_replay_size: 1000000, grad_updates_per_step: 16}}
   # The same question on walker-run, at its own settings (the walker-run preset cell: α's step
   # 1e-3, 4M rows), where all three rules end level with the peer (642-660 against 650) at U = 8.
   - {task: walker-run, algo: dea, name: dea-preset-u16, regime: massive, seeds: 5,
