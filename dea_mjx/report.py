@@ -73,6 +73,9 @@ VARIANT_KEYS = ("regime", "total_steps", "ensemble_size", "updates_per_step", "b
                 "profile",
                 *SWITCHES)
 PEERS = ("brax-sac",)
+# A peer's own settings (Brax's names) that make two of its cells different experiments.
+PEER_VARIANT_KEYS = {"grad_updates_per_step": "U", "num_envs": "envs", "batch_size": "batch",
+                     "max_replay_size": "replay", "learning_rate": "lr"}
 LINESTYLES = {"dea": "-", "sac": "--", "redq": ":", "brax-sac": "-."}  # the rule is told by the line's style
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
          "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
@@ -86,13 +89,15 @@ NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32", "profile":
 
 def label_variants(runs: list[dict]) -> None:
     """Sets ``run["label"]``: the algorithm, plus the variant keys that set apart runs of that
-    algorithm on one env (a peer is labelled by its name alone)."""
-    groups = defaultdict(list)
+    algorithm on one env (a peer's by its own settings' names, ``PEER_VARIANT_KEYS``)."""
+    groups, peers = defaultdict(list), defaultdict(list)
     for run in runs:
-        if run["cfg"]["algo"] in PEERS:
-            run["label"] = run["cfg"]["algo"]
-        else:
-            groups[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+        (peers if run["cfg"]["algo"] in PEERS else groups)[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
+    for members in peers.values():
+        differ = [k for k in PEER_VARIANT_KEYS if len({str(m["cfg"].get(k)) for m in members}) > 1]
+        for run in members:
+            extra = ", ".join(f"{PEER_VARIANT_KEYS[k]}={run['cfg'].get(k)}" for k in differ)
+            run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
     for members in groups.values():
         # A key missing from an older run's config.yaml meant the schema's default then.
         value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)), run["cfg"])  # noqa: E731

@@ -121,6 +121,17 @@ def test_a_null_variant_key_is_labelled_by_what_it_means(report, tmp_path):
     assert "None" not in report.markdown(table, report.average_ranks(table))
 
 
+def test_two_peer_cells_at_different_settings_are_two_rows(report, tmp_path):
+    base = {"env": "hopper", "algo": "brax-sac", "seeds": 1, "num_envs": 16}
+    for name, updates, final in (("u2", 2, 1.0), ("u4", 4, 2.0)):
+        write_run(tmp_path / name, {**base, "grad_updates_per_step": updates}, [
+            {"env_steps": 100, "time/elapsed": 1.0, "eval/return": final}])
+    table = report.summarise([report.read_run(tmp_path / d) for d in ("u2", "u4")])
+    assert {r["algo"] for r in table} == {"brax-sac (U=2)", "brax-sac (U=4)"}
+    # one peer cell alone keeps its plain name
+    assert [r["algo"] for r in report.summarise([report.read_run(tmp_path / "u2")])] == ["brax-sac"]
+
+
 def test_a_run_older_than_a_key_is_labelled_with_its_default(report, tmp_path):
     # matmul_dtype came after some committed runs: their config.yaml lacks it, and they ran float32.
     base = {"env": "ant", "algo": "dea", "seeds": 1}
