@@ -100,13 +100,12 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
 
 
 def own_of(task):
-    """What configs/env/<task>.yaml sets under the massive regime (nothing without the file)."""
-    import yaml
+    """What a task's own configs/env/<task>.yaml sets under the massive regime, as the config
+    reads it (nothing without the file)."""
+    from dea_mjx.config import env_presets
 
-    from dea_mjx import config
-
-    path = config.CONFIG_DIR / "env" / f"{task}.yaml"
-    return yaml.safe_load(path.read_text()).get("massive", {}) if path.exists() else {}
+    return {k: v for path, section in env_presets(task, "mjx", "massive") if path.stem == task.name
+            for k, v in section.items()}
 
 
 def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
@@ -122,7 +121,7 @@ def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
     for task in ports:
         theirs = dm_control_suite_params.brax_sac_config(task.playground_name)
         ours = load_config([f"env={task.name}", "backend=mjx", "regime=massive", "algo=sac", "ensemble_size=2"])
-        own = own_of(task.name)  # a task's own file over the suite's (cheetah-run's: 1M rows, U = 16)
+        own = own_of(task)  # a task's own file over the suite's (cheetah-run's: 1M rows, U = 16)
         pairs = {"parallel_envs": theirs.num_envs, "batch_size": theirs.batch_size,
                  "updates_per_step": theirs.grad_updates_per_step, "warmup_steps": theirs.min_replay_size,
                  "normalize_obs": theirs.normalize_observations,
@@ -131,7 +130,7 @@ def test_the_playground_suites_settings_are_playgrounds_own_sac_preset():
                  "buffer_size": theirs.max_replay_size}
         for key, value in pairs.items():
             assert getattr(ours, key) == own.get(key, value), (task.name, key)
-    assert {"buffer_size", "updates_per_step"} <= set(own_of("cheetah-run"))
+    assert {"buffer_size", "updates_per_step"} <= set(own_of(TASKS["cheetah-run"]))
 
 
 def test_a_bad_task_file_is_one_line_naming_the_file_and_what_it_may_hold(tmp_path, monkeypatch):
