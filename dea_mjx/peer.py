@@ -8,7 +8,11 @@ obs normalisation) on a Playground task, and with our massive preset's settings 
 (``like_ours``), unless overridden (``--set key=value``), one seed after another (Brax does not
 vmap seeds), and writes ``seed_<i>/config.yaml`` + ``seed_<i>/metrics.jsonl`` (+ ``summary.json``
 once the seed is finished: a rerun skips finished seeds) with ``env_steps``, ``eval/return`` and
-``time/elapsed`` (wall seconds since the seed's start, compilation included).
+``time/elapsed`` (wall seconds since the seed's start, compilation included), and from the
+second evaluation on Brax's training metrics under our names (``TRAINING_METRICS``: α, its loss,
+the critic's and the actor's losses), so that a report draws them beside ours (``--metrics
+alpha/value``). Brax's are the means over all updates since the previous evaluation, ours the
+means over the last chunk's updates before it: the same quantity where it moves slowly.
 
 The peer is measured as we measure ourselves: ``eval/return`` is Brax's own evaluator run on
 the **deterministic** policy over ``--eval-episodes`` episodes (10, as our study cells), and the
@@ -32,6 +36,10 @@ import jax.numpy as jnp
 
 from dea_mjx.brax_sac import shim_brax_replication
 from dea_mjx.io import host_description
+
+# Brax SAC's training metrics (``training/<name>`` in its progress rows) as our runs log them.
+TRAINING_METRICS = {"training/alpha": "alpha/value", "training/alpha_loss": "alpha/loss",
+                    "training/critic_loss": "critic/loss", "training/actor_loss": "actor/loss"}
 
 
 def preset(task) -> dict:
@@ -94,6 +102,17 @@ def our_episodes_return(task, act, seed: int, at: int, episodes: int) -> float:
     return float(jnp.mean(jax.jit(lambda k: episode_returns(env, act, k)[0])(key)))
 
 
+def progress_row(step, metrics: dict, elapsed: float) -> dict:
+    """One of Brax SAC's progress reports (``progress_fn(step, metrics)``) as a row of our
+    ``metrics.jsonl``."""
+    row = {"env_steps": int(step), "time/elapsed": elapsed}
+    if "eval/episode_reward" in metrics:
+        row["eval/return"] = float(metrics["eval/episode_reward"])
+    if "training/sps" in metrics:
+        row["time/sps"] = float(metrics["training/sps"])
+    return row | {ours: float(metrics[theirs]) for theirs, ours in TRAINING_METRICS.items() if theirs in metrics}
+
+
 def train_seed(task, cfg: dict, seed: int, out: Path, eval_at: int, stochastic_envs: int = 0) -> dict:
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
@@ -112,11 +131,7 @@ def train_seed(task, cfg: dict, seed: int, out: Path, eval_at: int, stochastic_e
     rows = []
     with open(out / "metrics.jsonl", "w") as log:
         def progress(step, metrics):
-            row = {"env_steps": int(step), "time/elapsed": time.perf_counter() - start}
-            if "eval/episode_reward" in metrics:
-                row["eval/return"] = float(metrics["eval/episode_reward"])
-            if "training/sps" in metrics:
-                row["time/sps"] = float(metrics["training/sps"])
+            row = progress_row(step, metrics, time.perf_counter() - start)
             rows.append(row)
             log.write(json.dumps(row) + "\n")
             log.flush()

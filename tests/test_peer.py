@@ -186,3 +186,16 @@ def test_the_peer_keeps_its_presets_replay_unless_a_setting_names_another():
     assert run_config(get_task("cheetah-run"), args("max_replay_size=1000000"))["max_replay_size"] == 1_000_000
     ant = run_config(get_task("ant"), args())
     assert ant["max_replay_size"] == 1_000_000 and ant["deterministic_eval"] and ant["num_eval_envs"] == 10
+
+
+def test_the_peers_training_metrics_are_logged_under_our_names():
+    # Brax SAC reports α and its losses as training/<name>; our report draws alpha/value etc.
+    from dea_mjx.peer import progress_row
+
+    first = progress_row(0, {"eval/episode_reward": 12.5}, 3.0)
+    assert first == {"env_steps": 0, "time/elapsed": 3.0, "eval/return": 12.5}
+    later = progress_row(4096, {"eval/episode_reward": 40.0, "training/sps": 900.0, "training/alpha": 0.25,
+                                "training/alpha_loss": 1.5, "training/critic_loss": 0.1,
+                                "training/actor_loss": -3.0, "training/walltime": 9.0}, 30.0)
+    assert later == {"env_steps": 4096, "time/elapsed": 30.0, "eval/return": 40.0, "time/sps": 900.0,
+                     "alpha/value": 0.25, "alpha/loss": 1.5, "critic/loss": 0.1, "actor/loss": -3.0}

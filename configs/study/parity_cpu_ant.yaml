@@ -9,3 +9,7 @@ cells:
   - {task: ant, algo: sac, name: sac-brax-profile, regime: massive, seeds: 3, steps: 3000000, cost_s: 1700,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003]}
   - {task: ant, algo: brax-sac, seeds: 3, steps: 3000000, cost_s: 1900}
+  # The peer's first seed again, now that the peer logs Brax's α and losses (dea_mjx/peer.py:
+  # TRAINING_METRICS): whether its α settles where ours does (near 0.04 from 2M steps on), the
+  # one learning signal the two sides' logs could not yet compare.
+  - {task: ant, algo: brax-sac, name: brax-sac-alpha, seeds: 1, steps: 3000000, cost_s: 700}
