@@ -11,8 +11,8 @@ once the seed is finished: a rerun skips finished seeds) with ``env_steps``, ``e
 ``time/elapsed`` (wall seconds since the seed's start, compilation included), and from the
 second evaluation on Brax's training metrics under our names (``TRAINING_METRICS``: α, its loss,
 the critic's and the actor's losses), so that a report draws them beside ours (``--metrics
-alpha/value``). Brax's are the means over all updates since the previous evaluation, ours the
-means over the last chunk's updates before it: the same quantity where it moves slowly.
+alpha/value``). Both sides log means over the updates since the previous row: Brax's rows are
+its evaluations, so read a peer's row against ours averaged over the same steps.
 
 The peer is measured as we measure ourselves: ``eval/return`` is Brax's own evaluator run on
 the **deterministic** policy over ``--eval-episodes`` episodes (10, as our study cells), and the

@@ -141,11 +141,17 @@ def per_seed(value, seeds: int) -> np.ndarray:
     return arr if arr.size == seeds else np.full(seeds, np.nan)
 
 
-def series(run: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
-    """(env_steps[T], values[T, seeds]) for rows that have ``key``."""
+def series(run: dict, key: str, midpoints: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(env_steps[T], values[T, seeds]) for rows that have ``key``. ``midpoints``: each row at
+    the middle of the steps since the row before it, for a metric that is the mean over them
+    (the training metrics, ours and the peer's alike), so that two runs that log at different
+    intervals line up."""
     seeds = run["cfg"]["seeds"]
-    rows = [r for r in run["rows"] if key in r and r[key] is not None]
-    steps = np.asarray([r["env_steps"] for r in rows], float)
+    every = run["rows"]
+    picked = [i for i, r in enumerate(every) if key in r and r[key] is not None]
+    rows = [every[i] for i in picked]
+    steps = np.asarray([(every[i - 1]["env_steps"] + every[i]["env_steps"]) / 2 if midpoints and i
+                        else every[i]["env_steps"] for i in picked], float)
     values = np.stack([per_seed(r[key], seeds) for r in rows]) if rows else np.zeros((0, seeds))
     return steps, values
 
@@ -312,7 +318,7 @@ def finish(fig, axes, env_runs: list[dict], labels: list[str], colors: dict, sty
 def plot_metrics(runs: list[dict], keys: list[str], out: Path) -> list[Path]:
     """One figure per env, ``<env>_metrics.png``: a panel per logged metric of ``keys`` (for
     example ``alpha/value``, ``actor/entropy``), each label's seed mean and min-max band over
-    env steps. A panel whose values are all positive and span more than a factor of 20 (α
+    env steps, a training metric (a mean since the row before) at the middle of its steps. A panel whose values are all positive and span more than a factor of 20 (α
     does, from its start to its settled value) is drawn on a log scale."""
     import matplotlib
 
@@ -330,7 +336,8 @@ def plot_metrics(runs: list[dict], keys: list[str], out: Path) -> list[Path]:
         for ax, key in zip(axes[0], keys):
             drawn = []
             for label in labels:
-                for steps, values in pooled([r for r in env_runs if r["label"] == label], key):
+                for steps, values in pooled([r for r in env_runs if r["label"] == label], key,
+                                            midpoints=not key.startswith("eval/")):
                     ax.plot(steps, np.nanmean(values, axis=1), color=colors[label], ls=styles[label])
                     if values.shape[1] > 1:
                         ax.fill_between(steps, np.nanmin(values, 1), np.nanmax(values, 1), color=colors[label], alpha=0.15)
@@ -418,10 +425,10 @@ def legend_shape(names: list[str], width_in: float) -> tuple[int, int, float]:
     return columns, -(-len(names) // columns), max(width_in, column_in)
 
 
-def pooled(runs: list[dict], key: str) -> list[tuple[np.ndarray, np.ndarray]]:
+def pooled(runs: list[dict], key: str, midpoints: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
     """``series`` of a label's runs, their seeds side by side where all runs logged ``key`` at
     the same env steps (the peer's seeds, a run each), else each run's own."""
-    parts = [s for s in (series(r, key) for r in runs) if len(s[0])]
+    parts = [s for s in (series(r, key, midpoints) for r in runs) if len(s[0])]
     if len(parts) > 1 and all(np.array_equal(parts[0][0], steps) for steps, _ in parts):
         return [(parts[0][0], np.concatenate([values for _, values in parts], axis=1))]
     return parts

@@ -272,3 +272,15 @@ def test_metrics_draws_a_panel_per_logged_key_and_names_a_key_no_run_logged(repo
         report.main([str(tmp_path / "runs"), "--out", str(out), "--metrics", "alpha/value,kappa/bar"])
     error = capsys.readouterr().err.strip().splitlines()[-1]
     assert "--metrics kappa/bar: no run logged it" in error and "alpha/value" in error
+
+
+def test_a_training_metric_is_drawn_at_the_middle_of_the_steps_it_averages(report, tmp_path):
+    # A logged α is the mean over the updates since the row before: a peer that logs every 200
+    # steps and a run that logs every 100 line up at the middles of their intervals.
+    peer = {"dir": tmp_path, "cfg": {"seeds": 1}, "rows": [
+        {"env_steps": 0, "eval/return": 1.0}, {"env_steps": 200, "eval/return": 2.0, "alpha/value": 0.5}]}
+    ours = {"dir": tmp_path, "cfg": {"seeds": 1}, "rows": [
+        {"env_steps": 0}, {"env_steps": 100, "alpha/value": 0.7}, {"env_steps": 200, "alpha/value": 0.3}]}
+    np.testing.assert_array_equal(report.series(peer, "alpha/value", midpoints=True)[0], [100.0])
+    np.testing.assert_array_equal(report.series(ours, "alpha/value", midpoints=True)[0], [50.0, 150.0])
+    np.testing.assert_array_equal(report.series(peer, "eval/return")[0], [0.0, 200.0])
