@@ -54,7 +54,7 @@ eval_workers: 0
 eval_every: 300000
 eval_episodes: 1
 log_every: 10240
-out_dir: /tmp/ours_ant_fine
+out_dir: docs/results/parity_cpu_ant/first_300k/sac-brax-profile
 progress: false
 compile_cache: 'on'
 checkpoint_every: 0
