@@ -79,7 +79,9 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
     assert settings("env=cheetah-run", "regime=massive", "parallel_envs=512", "alpha_lr=0.001") == (
         "massive", 512, 1e-3, 1e-3, 1_000_000)
     updates = lambda *args: load_config(list(args)).updates_per_step
-    assert updates("env=cheetah-run", "regime=massive") == 16 and updates("env=walker-run", "regime=massive") == 8
+    # both Playground tasks measured take U = 16 (their own files); the suite's others keep its 8
+    assert updates("env=cheetah-run", "regime=massive") == 16 and updates("env=walker-run", "regime=massive") == 16
+    assert updates("env=humanoid-run", "regime=massive") == 8
     assert updates("env=cheetah-run", "regime=massive", "updates_per_step=4") == 4
     assert settings("env=ant", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)  # no file
     # the faithful regimes and a run with no regime read none (the paper's settings for every task)

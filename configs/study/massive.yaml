@@ -62,9 +62,9 @@ cells:
   - {task: walker-run, algo: brax-sac, seeds: 5, steps: 2000000, cost_s: 1100,
      extra: {max_replay_size: 1000000}}  # as cheetah-run's: its seeds so far ran with 1M rows
   - {task: walker-run, algo: dea, name: dea-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 300, extra: [parallel_envs=128, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 300, extra: [parallel_envs=128, updates_per_step=8, profile=brax, alpha_lr=0.0003, kappa_critics=updated, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-brax-profile, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 200, extra: [parallel_envs=128, ensemble_size=2, profile=brax, alpha_lr=0.0003, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 200, extra: [parallel_envs=128, updates_per_step=8, ensemble_size=2, profile=brax, alpha_lr=0.0003, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   # The search for the massive preset's defaults (issue: learn better than the peer), on ant
   # first (its cells are the cheapest): the preset (profile=brax, above) with one choice changed
   # each. The update shape (half or a quarter of the updates on twice or four times the batch:
@@ -96,7 +96,7 @@ cells:
   # *-preset-alpha-lr-3e-4-replay-1m below.
   - {task: ant, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 90}
   - {task: walker-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 330, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: dea, name: dea-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   - {task: ant, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
@@ -105,9 +105,9 @@ cells:
   - {task: cheetah-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   - {task: walker-run, algo: redq, name: redq-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 260, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 250, extra: [parallel_envs=128, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+     cost_s: 250, extra: [parallel_envs=128, updates_per_step=8, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: cheetah-run, algo: sac, name: sac-preset, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 200, extra: [parallel_envs=128, updates_per_step=8, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, alpha_lr=0.001]}
   # On cheetah-run the preset's DEA cell (721, AULC 620) ended below DEA at the profile with α's
@@ -131,7 +131,7 @@ cells:
   - {task: cheetah-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
      cost_s: 260, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16, alpha_lr=0.001]}
   - {task: walker-run, algo: dea, name: dea-preset-bf16, regime: massive, seeds: 5, steps: 2000000,
-     cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
+     cost_s: 330, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, matmul_dtype=bfloat16]}
   # On cheetah-run each of α's step at 3e-4 (766, AULC 659) and the peer's 1M rows of replay (745,
   # 626) moved DEA with the preset up from 721 (620), neither to the peer's 813: the two together.
   - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
@@ -139,7 +139,7 @@ cells:
   # The same two changes on walker-run, where α's step at 1e-3 helped (AULC 539 against the
   # profile's 469): whether one preset for the 128-env tasks can take them.
   - {task: walker-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m, regime: massive, seeds: 5,
-     steps: 2000000, cost_s: 330, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+     steps: 2000000, cost_s: 330, extra: [parallel_envs=128, updates_per_step=8, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   # The update shape on cheetah-run: at 128 envs and U = 8 an env step's transition is read
   # 32 times (0.0625 updates per transition, the paper's UTD protocols run at 1 and 20), and
   # ensembles are made for more updates per transition: DEA at cheetah-run's settings with U = 16.
@@ -161,3 +161,11 @@ cells:
   # 1e-3, 4M rows), where all three rules end level with the peer (642-660 against 650) at U = 8.
   - {task: walker-run, algo: dea, name: dea-preset-u16, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 480, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304, updates_per_step=16]}
+  # Walker-run's own massive settings (configs/env/walker-run.yaml: U = 16; DEA with it 692,
+  # AULC 635, the cell above): the SAC rule and REDQ at the same, and the peer at the same U.
+  - {task: walker-run, algo: sac, name: sac-preset-u16, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 260, extra: [parallel_envs=128, updates_per_step=16, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: walker-run, algo: redq, name: redq-preset-u16, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 380, extra: [parallel_envs=128, updates_per_step=16, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
+  - {task: walker-run, algo: brax-sac, name: brax-sac-u16, seeds: 5, steps: 2000000, cost_s: 1900,
+     extra: {max_replay_size: 1000000, grad_updates_per_step: 16}}
