@@ -3,7 +3,7 @@
 # them: 850, AULC 746 (the peer 813 / 673), against 794 / 677 at U = 8 and the suite's settings'
 # 721 / 620 (5 seeds each; docs/results.md, "The preset's choices on cheetah-run and
 # walker-run"). On walker-run α's step and the replay learned less, so they are cheetah-run's
-# alone; U = 16 there is not yet measured.
+# alone; U = 16 helped there too (configs/env/walker-run.yaml).
 massive:
   alpha_lr: 0.0003
   buffer_size: 1000000

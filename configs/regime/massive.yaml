@@ -28,6 +28,7 @@ profile: brax
 # cell dea-preset-alpha-lr-3e-4; docs/results.md, massive mode): 1e-3 wins on two tasks of three,
 # and cheetah-run takes 3e-4 in its own file (configs/env/cheetah-run.yaml, with 1M rows and
 # 16 updates per vector step, where DEA passes the peer). Playground's tasks
-# take Playground's shape and step sizes (configs/env/dm_control_suite.yaml).
+# take Playground's shape and step sizes (configs/env/dm_control_suite.yaml), and walker-run
+# 16 updates per vector step as well (configs/env/walker-run.yaml).
 alpha_lr: 0.001
 kappa_critics: pre_update
