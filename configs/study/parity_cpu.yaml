@@ -46,3 +46,8 @@ cells:
   # The peer at the same U = 4: whether Brax SAC uses the extra updates as DEA does.
   - {task: hopper, algo: brax-sac, name: brax-sac-u4, seeds: 3, steps: 200000, cost_s: 1800,
      extra: {num_envs: 16, grad_updates_per_step: 4, batch_size: 256}}
+  # Our SAC rule (N = 2) with the same preset at U = 4: whether the rise from twice the updates
+  # is the ensemble's or the update count's (on the GPU's cheetah-run at U = 16 the SAC rule
+  # rose as DEA did).
+  - {task: hopper, algo: sac, name: sac-preset-u4, regime: massive, seeds: 3, steps: 200000, cost_s: 1800,
+     extra: [ensemble_size=2, parallel_envs=16, updates_per_step=4, batch_size=256, checkpoint_every=33334]}
