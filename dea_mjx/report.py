@@ -318,8 +318,9 @@ def finish(fig, axes, env_runs: list[dict], labels: list[str], colors: dict, sty
 def plot_metrics(runs: list[dict], keys: list[str], out: Path) -> list[Path]:
     """One figure per env, ``<env>_metrics.png``: a panel per logged metric of ``keys`` (for
     example ``alpha/value``, ``actor/entropy``), each label's seed mean and min-max band over
-    env steps, a training metric (a mean since the row before) at the middle of its steps. A panel whose values are all positive and span more than a factor of 20 (α
-    does, from its start to its settled value) is drawn on a log scale."""
+    env steps, a training metric (a mean since the row before) at the middle of its steps. A
+    panel whose values are all positive and span more than a factor of 20 (α does, from its
+    start to its settled value) is drawn on a log scale."""
     import matplotlib
 
     matplotlib.use("Agg")
