@@ -13,3 +13,7 @@ cells:
   # TRAINING_METRICS): whether its α settles where ours does (near 0.04 from 2M steps on), the
   # one learning signal the two sides' logs could not yet compare.
   - {task: ant, algo: brax-sac, name: brax-sac-alpha, seeds: 1, steps: 3000000, cost_s: 700}
+  # Two more of our seeds (3 and 4) beside the three above: the ant gap's final return rests on
+  # few seeds, each noisy by hundreds on ten episodes.
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-3-4, regime: massive, seeds: 2, steps: 3000000, cost_s: 1000,
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=3]}
