@@ -167,5 +167,5 @@ cells:
      steps: 2000000, cost_s: 260, extra: [parallel_envs=128, updates_per_step=16, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: redq, name: redq-preset-u16, regime: massive, seeds: 5,
      steps: 2000000, cost_s: 380, extra: [parallel_envs=128, updates_per_step=16, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
-  - {task: walker-run, algo: brax-sac, name: brax-sac-u16, seeds: 5, steps: 2000000, cost_s: 1900,
+  - {task: walker-run, algo: brax-sac, name: brax-sac-u16, seeds: 5, steps: 2000000, cost_s: 1250,
      extra: {max_replay_size: 1000000, grad_updates_per_step: 16}}

@@ -1,0 +1,73 @@
+env: walker-run
+backend: mjx
+algo: redq
+regime: massive
+profile: brax
+parallel_envs: 128
+seeds: 5
+seed: 0
+total_steps: 2000000
+warmup_steps: 8192
+updates_per_step: 16
+batch_size: 512
+update_unroll: 1
+buffer_size: 4194304
+replay: uniform
+ensemble_size: 10
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: true
+critic_members: auto
+matmul_dtype: float32
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.001
+critic_lr: 0.001
+alpha_lr: 0.001
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: pre_update
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: true
+reward_scale: 1.0
+target_entropy_scale: 0.5
+alpha_loss: alpha
+alpha_sample: own
+layer_norm_at: post_activation
+actor_critics: pre_update
+critic_loss: half_mean
+policy_std: softplus
+kernel_init: lecun_uniform
+autoreset: first_state
+truncation: mask
+warmup_actions: policy
+episode_length: 0
+action_repeat: 0
+env_workers: 0
+eval_workers: 0
+eval_every: 333334
+eval_episodes: 10
+log_every: 166667
+out_dir: docs/results/massive/walker-run/redq-preset-u16
+progress: true
+compile_cache: 'on'
+checkpoint_every: 0
+keep: 1
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 64.0
+  vector_steps: 15625
+  total_updates: 248976
+  platform: gpu
+  critic_members: vmap
+  devices: 1
+  device_strategy: seeds
+  device_kind: NVIDIA H200
