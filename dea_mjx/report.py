@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from dea_mjx.config import CONFIG_DIR, DEFAULTS, SWITCHES
+from dea_mjx.rules import RULES, unread_keys
 from dea_mjx.study import calls
 
 
@@ -89,7 +90,8 @@ NULL_MEANS = {"target_entropy": "-dim(A)", "matmul_dtype": "float32", "profile":
 
 def label_variants(runs: list[dict]) -> None:
     """Sets ``run["label"]``: the algorithm, plus the variant keys that set apart runs of that
-    algorithm on one env (a peer's by its own settings' names, ``PEER_VARIANT_KEYS``)."""
+    algorithm on one env (a peer's by its own settings' names, ``PEER_VARIANT_KEYS``). A key the
+    rule does not read (another rule's own, ``unread_keys``) sets nothing apart."""
     groups, peers = defaultdict(list), defaultdict(list)
     for run in runs:
         (peers if run["cfg"]["algo"] in PEERS else groups)[(run["cfg"]["env"], run["cfg"]["algo"])].append(run)
@@ -98,10 +100,11 @@ def label_variants(runs: list[dict]) -> None:
         for run in members:
             extra = ", ".join(f"{PEER_VARIANT_KEYS[k]}={run['cfg'].get(k)}" for k in differ)
             run["label"] = run["cfg"]["algo"] + (f" ({extra})" if extra else "")
-    for members in groups.values():
+    for (_, algo), members in groups.items():
         # A key missing from an older run's config.yaml meant the schema's default then.
         value = lambda run, k: shown(k, run["cfg"].get(k, DEFAULTS.get(k)), run["cfg"])  # noqa: E731
-        differ = [k for k in VARIANT_KEYS if len({value(m, k) for m in members}) > 1
+        unread = unread_keys(algo) if algo in RULES else frozenset()
+        differ = [k for k in VARIANT_KEYS if k not in unread and len({value(m, k) for m in members}) > 1
                   and not (k in SWITCHES and all(by_profile(m, k) for m in members))]
         if "target_entropy" in differ:  # H_target's label says the scale it was made of
             differ = [k for k in differ if k != "target_entropy_scale"]

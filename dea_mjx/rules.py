@@ -11,6 +11,8 @@ whatever parameters it learns:
 
 ``Rule`` is the interface with its defaults (a rule that learns nothing); a new rule is a
 subclass and one ``register`` call (and, if it keeps a preset, ``configs/algo/<name>.yaml``).
+A rule names the config keys that only it reads (``own_keys``): the other rules' own keys then
+change nothing for it (``unread_keys``), which the report's labels and the study's checks use.
 The learner (``dea_mjx/learner.py``) calls, per update: ``target_reference`` for line 5's
 bootstrap, ``step`` after the critic and target steps (lines 8-9 for DEA), ``actor_reference``
 for the actor's objective (line 10), and ``metrics`` for the log.
@@ -47,6 +49,7 @@ class Rule:
     """An aggregation rule that learns nothing (the defaults of every method)."""
 
     name = ""
+    own_keys: tuple[str, ...] = ()  # config keys only this rule reads
 
     def check(self, cfg) -> str | None:
         """A one-line complaint about ``cfg``'s settings for this rule, or None."""
@@ -87,6 +90,7 @@ class SAC(Rule):
 
 class REDQ(Rule):
     name = "redq"
+    own_keys = ("redq_subset_size",)
 
     def check(self, cfg):
         if not 1 <= cfg.redq_subset_size <= cfg.ensemble_size:
@@ -154,6 +158,7 @@ class DEA(Rule):
     write them. ``learn_kappa=false`` freezes both (the paper's fixed-aggregation ablation)."""
 
     name = "dea"
+    own_keys = ("kappa_critics", "learn_kappa", "kappa_lr", "kappa_bar_init", "kappa_init")
 
     def _tx(self, cfg):
         return optax.adam(cfg.kappa_lr)
@@ -202,6 +207,13 @@ def register(rule: Rule) -> Rule:
         raise ValueError("a rule needs a name")
     RULES[rule.name] = rule
     return rule
+
+
+def unread_keys(algo: str) -> frozenset[str]:
+    """The config keys that rule ``algo`` does not read: the other registered rules' own keys
+    (a run of it is the same run whatever they are set to)."""
+    others = {k for rule in RULES.values() if rule.name != algo for k in rule.own_keys}
+    return frozenset(others - set(RULES[algo].own_keys))
 
 
 for _rule in (DEA(), REDQ(), SAC()):

@@ -9,7 +9,7 @@ from conftest import random_batch
 from dea_mjx import aggregation as agg
 from dea_mjx.config import Config
 from dea_mjx.learner import critic_loop, make_learner
-from dea_mjx.rules import kappa_bar_loss, kappa_loss
+from dea_mjx.rules import RULES, kappa_bar_loss, kappa_loss, unread_keys
 
 GAMMA = 0.99
 
@@ -271,3 +271,41 @@ def test_bfloat16_matmuls_keep_float32_parameters_and_stay_close(batch):
     for name in ("critic/loss", "critic/target_mean", "actor/loss"):
         np.testing.assert_allclose(m_b[name], m_f[name], rtol=3e-2, atol=1e-2, err_msg=name)
     assert float(m_b["critic/loss"]) != float(m_f["critic/loss"])  # the option does change the numerics
+
+
+# A value other than the default for each rule's own keys (``Rule.own_keys``).
+OTHER_VALUE = {"kappa_critics": "pre_update", "learn_kappa": False, "kappa_lr": 1e-2,
+               "kappa_bar_init": -0.3, "kappa_init": 0.5, "redq_subset_size": 1}
+
+
+def test_every_rules_own_keys_are_config_keys_with_a_test_value():
+    fields = set(Config.__dataclass_fields__)
+    for rule in RULES.values():
+        assert set(rule.own_keys) <= fields, (rule.name, set(rule.own_keys) - fields)
+        assert set(rule.own_keys) <= set(OTHER_VALUE), rule.name
+
+
+@pytest.mark.parametrize("rule", ["sac", "redq", "dea"])
+def test_a_rule_computes_the_same_update_whatever_its_unread_keys_say(rule, batch):
+    """``unread_keys`` is what the report's labels and the study's checks trust: a key listed
+    there must not change one update of the rule by a single bit."""
+    key = jax.random.PRNGKey(4)
+    base_state, base_metrics = _update(rule, batch, key)
+    assert unread_keys(rule), rule
+    for name in sorted(unread_keys(rule)):
+        state, metrics = _update(rule, batch, key, **{name: OTHER_VALUE[name]})
+        for a, b in zip(jax.tree.leaves((base_state, base_metrics)), jax.tree.leaves((state, metrics))):
+            np.testing.assert_array_equal(a, b, err_msg=f"{rule}: {name}={OTHER_VALUE[name]}")
+
+
+def test_a_rule_reads_its_own_keys(batch):
+    """The other way round: DEA's update moves with each of its own keys (REDQ's subset size
+    moves REDQ's target), so ``own_keys`` lists no key a rule ignores."""
+    key = jax.random.PRNGKey(4)
+    for rule in ("redq", "dea"):
+        _, base = _update(rule, batch, key)
+        for name in RULES[rule].own_keys:
+            _, metrics = _update(rule, batch, key, **{name: OTHER_VALUE[name]})
+            moved = [k for k in base.keys() | metrics.keys()
+                     if k not in base or k not in metrics or not np.array_equal(base[k], metrics[k])]
+            assert moved, f"{rule}: {name}={OTHER_VALUE[name]} changed no metric of one update"

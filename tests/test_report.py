@@ -148,6 +148,18 @@ def test_a_run_older_than_a_key_is_labelled_with_its_default(report, tmp_path):
     assert [(r["algo"], r["seeds"]) for r in table] == [("dea", 2)]
 
 
+def test_a_key_the_rule_does_not_read_sets_no_runs_apart(report, tmp_path):
+    """κ's reads are DEA's own key: two SAC-rule cells that differ only there are one
+    experiment, one row of both cells' seeds; two DEA cells that differ there are two rows."""
+    for algo in ("sac", "dea"):
+        for reads, final in (("updated", 1.0), ("pre_update", 2.0)):
+            write_run(tmp_path / algo / reads, {"env": "ant", "algo": algo, "seeds": 1, "kappa_critics": reads},
+                      [{"env_steps": 100, "time/elapsed": 1.0, "eval/return": final}])
+    table = report.summarise([report.read_run(p) for p in sorted(tmp_path.glob("*/*"))])
+    assert sorted((r["algo"], r["seeds"]) for r in table) == [
+        ("dea (κ reads=pre_update)", 1), ("dea (κ reads=updated)", 1), ("sac", 2)]
+
+
 def test_an_unfinished_cell_is_reported_only_when_named(report, tmp_path, capsys):
     cfg = {"env": "cheetah-run", "seeds": 1}
     rows = [{"env_steps": 100, "time/elapsed": 1.0, "eval/return": 5.0}]

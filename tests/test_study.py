@@ -358,12 +358,6 @@ def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
             assert cfg.env == cell["task"] and cfg.algo == cell["algo"], (spec.name, cell)
 
 
-# Keys a rule does not read: a default of them that changed since a cell ran changes nothing.
-UNREAD = {"sac": ("kappa_critics", "learn_kappa", "kappa_lr", "kappa_bar_init", "kappa_init", "redq_subset_size"),
-          "redq": ("kappa_critics", "learn_kappa", "kappa_lr", "kappa_bar_init", "kappa_init"),
-          "dea": ("redq_subset_size",)}
-
-
 def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
     """A preset whose defaults change (the massive search's winners) must not silently change
     what a committed cell means: each finished cell of ours, its command made again from its
@@ -371,6 +365,7 @@ def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
     import yaml
 
     from dea_mjx.config import HOST_ONLY, load_config
+    from dea_mjx.rules import unread_keys
 
     checked = 0
     for spec in sorted((study.ROOT / "configs" / "study").glob("*.yaml")):
@@ -382,7 +377,7 @@ def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
             ran = yaml.safe_load((run / "config.yaml").read_text())
             now = load_config(run_settings(study.command(cell, run))).to_dict()
             changed = {k: (ran[k], now[k]) for k in ran.keys() & now.keys()
-                       if k not in HOST_ONLY and k not in UNREAD[cell["algo"]]
+                       if k not in HOST_ONLY and k not in unread_keys(cell["algo"])
                        and (tuple(ran[k]) if isinstance(ran[k], list) else ran[k]) != now[k]}
             assert not changed, (spec.name, cell.get("name", cell["algo"]), changed)
             checked += 1
