@@ -9,7 +9,8 @@ budget, sized to finish (install, compile, train, evaluate) inside one bounded c
 
 ``STUDY`` is ``configs/study/<STUDY>.yaml`` (or a path): a list of cells with ``task``,
 ``algo`` (``dea``, ``redq``, ``sac`` or ``brax-sac``, the peer), ``regime``, ``seeds``, ``steps``,
-optional ``name`` (default: the algo), ``extra`` keys and ``cost_s`` (an estimate of the whole
+optional ``name`` (default: the algo), ``seed`` (the first seed's number, default 0), ``extra``
+keys and ``cost_s`` (an estimate of the whole
 cell's seconds; the last attempt's wall time replaces it). A cell runs into
 ``<out>/<task>/<name>.running`` under a deadline; when it finishes it becomes
 ``<out>/<task>/<name>/`` with a ``cell.json`` (command, card, wall time), when it is cut short
@@ -194,12 +195,14 @@ def command(cell: dict, run_dir: Path) -> list[str]:
         sets = [f"{k}={json.dumps(v)}" for k, v in (cell.get("extra") or {}).items()]
         return [sys.executable, "-m", "dea_mjx.peer", "--env", cell["task"],  # run from ROOT
                 "--seeds", str(seeds), "--steps", str(steps), "--num-evals", str(EVALS + 1),
+                *(["--seed", str(cell["seed"])] if "seed" in cell else []),
                 "--out", str(run_dir), *(["--set", *sets] if sets else [])]
     keys = {"env": cell["task"], "algo": cell["algo"], "regime": cell.get("regime", ""),
             # Rounded up: rounded down, the sixth fell a few steps before the end and the end
             # was evaluated again (100k steps: at 99,996 and at 100,000), a seventh evaluation.
             "total_steps": steps, "seeds": seeds, "eval_every": -(-steps // EVALS),
-            "log_every": -(-steps // (2 * EVALS)), "eval_episodes": 10, "keep": 1}
+            "log_every": -(-steps // (2 * EVALS)), "eval_episodes": 10, "keep": 1,
+            **({"seed": cell["seed"]} if "seed" in cell else {})}
     keys |= extra_keys(cell)  # the cell's own keys replace the study's defaults
     return [sys.executable, "-m", "dea_mjx.run", *(f"{k}={v}" for k, v in keys.items()),
             f"out_dir={run_dir}"]

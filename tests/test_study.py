@@ -237,6 +237,20 @@ def test_a_cell_evaluates_evals_times_the_last_at_its_end(steps):
     assert len(evals) == study.EVALS and evals[-1] == steps
 
 
+def test_a_cells_first_seed_reaches_ours_and_the_peer_alike():
+    """``seed``: more seeds of a finished cell, in a cell of their own, for either learner."""
+    from dea_mjx.config import load_config
+
+    ours = {"task": "ant", "algo": "sac", "regime": "massive", "seeds": 2, "steps": 3000, "name": "s", "seed": 3}
+    keys = [a for a in study.command(ours, "RUN")[3:] if not a.startswith("out_dir=")]
+    assert load_config(keys).seed == 3
+    peer = study.command(ours | {"algo": "brax-sac"}, "RUN")
+    assert peer[peer.index("--seed") + 1] == "3" and peer[peer.index("--seeds") + 1] == "2"
+    without = {k: v for k, v in ours.items() if k != "seed"}
+    assert "--seed" not in study.command(without | {"algo": "brax-sac"}, "RUN")
+    assert not any(a.startswith("seed=") for a in study.command(without, "RUN"))
+
+
 def test_an_attempt_of_the_cell_before_its_keys_changed_is_no_estimate(tmp_path):
     cell = {"task": "cheetah-run", "algo": "dea", "seeds": 10, "steps": 100, "cost_s": 500, "name": "dea"}
     partial = tmp_path / "cheetah-run" / "dea.partial"

@@ -17,3 +17,7 @@ cells:
   # few seeds, each noisy by hundreds on ten episodes.
   - {task: ant, algo: sac, name: sac-brax-profile-seeds-3-4, regime: massive, seeds: 2, steps: 3000000, cost_s: 1000,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=3]}
+  # The peer's seeds 3 and 4 (``seed``: the first seed's number), so that each side has five
+  # seeds on the CPU: the gap in final return (ours 1,581, the peer's 1,765 over three) rests on
+  # few seeds.
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-3-4, seed: 3, seeds: 2, steps: 3000000, cost_s: 1900}
