@@ -10,8 +10,8 @@ budget, sized to finish (install, compile, train, evaluate) inside one bounded c
 ``STUDY`` is ``configs/study/<STUDY>.yaml`` (or a path): a list of cells with ``task``,
 ``algo`` (``dea``, ``redq``, ``sac`` or ``brax-sac``, the peer), ``regime``, ``seeds``, ``steps``,
 optional ``name`` (default: the algo), ``seed`` (the first seed's number, default 0), ``extra``
-keys and ``cost_s`` (an estimate of the whole
-cell's seconds; the last attempt's wall time replaces it). A cell runs into
+keys and ``cost_s`` (an estimate of the whole cell's seconds; the last attempt's wall time
+replaces it). A cell runs into
 ``<out>/<task>/<name>.running`` under a deadline; when it finishes it becomes
 ``<out>/<task>/<name>/`` with a ``cell.json`` (command, card, wall time), when it is cut short
 it becomes ``<name>.partial/`` (its metrics kept, marked partial, never read as a result)
