@@ -169,3 +169,14 @@ cells:
      steps: 2000000, cost_s: 380, extra: [parallel_envs=128, updates_per_step=16, actor_lr=0.001, critic_lr=0.001, buffer_size=4194304]}
   - {task: walker-run, algo: brax-sac, name: brax-sac-u16, seeds: 5, steps: 2000000, cost_s: 1250,
      extra: {max_replay_size: 1000000, grad_updates_per_step: 16}}
+  # At U = 16 the three rules and the peer end level on cheetah-run (847-860): the extra
+  # updates lift all alike. Ensembles are made for many updates per transition (REDQ's
+  # premise), so whether DEA's ten critics pull ahead of two where two start to overfit is a
+  # question of a larger U: DEA, the SAC rule and the peer at U = 32, cheetah-run's settings.
+  # cost_s: estimates from U = 8 to 16 (+100 s for DEA's five seeds, x2 for the peer's, H200).
+  - {task: cheetah-run, algo: dea, name: dea-preset-alpha-lr-3e-4-replay-1m-u32, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 500, extra: [parallel_envs=128, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003, updates_per_step=32]}
+  - {task: cheetah-run, algo: sac, name: sac-preset-alpha-lr-3e-4-replay-1m-u32, regime: massive, seeds: 5,
+     steps: 2000000, cost_s: 330, extra: [parallel_envs=128, updates_per_step=32, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
+  - {task: cheetah-run, algo: brax-sac, name: brax-sac-u32, seeds: 5, steps: 2000000, cost_s: 1150,
+     extra: {max_replay_size: 1000000, grad_updates_per_step: 32}}
