@@ -309,17 +309,20 @@ def _scale_regime(overrides: dict) -> str:
 def env_presets(task, backend: str, regime: str) -> list[tuple[Path, dict]]:
     """The ``configs/env/`` files that set something for ``task`` under ``regime``, in order
     (its suites', then its own), each with what it sets. Each file holds one section per regime
-    it changes and is checked whole, whichever regime reads it."""
+    it changes and is checked whole, whichever regime reads it. A file may name the
+    ``backends`` it holds for (a task's settings were measured on one backend's version of the
+    task); on the others it is checked and not read."""
     names = [suite for suite, member in ENV_SUITES.items() if member(task, backend)] + [task.name]
     found = []
     for path in (CONFIG_DIR / "env" / f"{name}.yaml" for name in names):
         if not path.is_file():
             continue
         data = OmegaConf.to_container(OmegaConf.load(path)) or {}
+        holds_for = _file_backends(path, data.pop("backends", None))
         unknown = set(data) - set(REGIMES)
         if unknown:
             raise ConfigError(f"{path.parent.name}/{path.name} has sections {', '.join(sorted(unknown))}; "
-                              f"its sections are regimes: {', '.join(REGIMES)}")
+                              f"its sections are regimes: {', '.join(REGIMES)}, and backends")
         for name, section in data.items():
             if not isinstance(section or {}, dict):
                 raise ConfigError(f"{path.parent.name}/{path.name}: {name} must map keys to values, got {section!r}")
@@ -327,9 +330,21 @@ def env_presets(task, backend: str, regime: str) -> list[tuple[Path, dict]]:
             if bad:
                 raise ConfigError(f"{path.parent.name}/{path.name} sets unknown keys under {name}: "
                                   f"{', '.join(sorted(bad))}")
-        if data.get(regime):
+        if data.get(regime) and (holds_for is None or backend in holds_for):
             found.append((path, data[regime]))
     return found
+
+
+def _file_backends(path: Path, named) -> tuple[str, ...] | None:
+    """The backends a ``configs/env/`` file names for itself (None: every backend), checked."""
+    if named is None:
+        return None
+    names = tuple(named) if isinstance(named, list) else (named,)
+    bad = [str(n) for n in names if n not in BACKENDS]
+    if bad or not names:
+        raise ConfigError(f"{path.parent.name}/{path.name}: backends must name some of "
+                          f"{', '.join(BACKENDS)}, got {named!r}")
+    return names
 
 
 def _env_preset(overrides: dict, regime: str) -> dict:

@@ -89,6 +89,11 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
     assert settings("env=cheetah-run", "parallel_envs=8")[1:] == (8, 3e-4, 3e-4, 1_000_000)
     # the suite is Playground's ports on mjx: on the host backend a task is no member
     assert settings("env=walker-run", "backend=host", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)
+    # a task's own file holds for the backend it was measured on (cheetah-run's and walker-run's:
+    # Playground's ports): the host's dm_control tasks keep the regime's U = 8, α's step, replay
+    assert updates("env=walker-run", "backend=host", "regime=massive") == 8
+    assert updates("env=cheetah-run", "backend=host", "regime=massive") == 8
+    assert settings("env=cheetah-run", "backend=host", "regime=massive") == ("massive", 1024, 3e-4, 1e-3, 1_000_000)
     # the run's header names the files that made its settings
     from dea_mjx import parallel
     from dea_mjx.backends import BACKENDS
@@ -99,6 +104,8 @@ def test_a_task_takes_its_suites_then_its_own_settings_under_a_regime_and_the_co
         "presets: regime=massive, profile=brax, configs/env/dm_control_suite.yaml, configs/env/cheetah-run.yaml")
     cfg = load_config(["env=cheetah-run", "regime=interactive"])  # cheetah-run.yaml sets nothing for it
     assert header(cfg, BACKENDS["host"], parallel.Spread(cfg, 1))[1] == "presets: regime=interactive, profile=none"
+    cfg = load_config(["env=cheetah-run", "backend=host", "regime=massive"])  # cheetah-run.yaml: mjx's
+    assert header(cfg, BACKENDS["host"], parallel.Spread(cfg, 1))[1] == "presets: regime=massive, profile=brax"
 
 
 def own_of(task):
@@ -146,6 +153,12 @@ def test_a_bad_task_file_is_one_line_naming_the_file_and_what_it_may_hold(tmp_pa
     (tmp_path / "configs" / "env" / "ant.yaml").write_text("massive:\n  actor_rate: 0.001\n")
     with pytest.raises(ConfigError, match=r"env/ant.yaml sets unknown keys under massive: actor_rate$"):
         load_config(["env=ant", "regime=massive"])
+    (tmp_path / "configs" / "env" / "ant.yaml").write_text("backends: [gpu]\nmassive:\n  actor_lr: 0.001\n")
+    with pytest.raises(ConfigError, match=r"env/ant.yaml: backends must name some of mjx, host, got \['gpu'\]$"):
+        load_config(["env=ant", "regime=massive"])
+    (tmp_path / "configs" / "env" / "cheetah-run.yaml").write_text("backends: host\nmassive:\n  actor_lr: 0.002\n")
+    assert load_config(["env=cheetah-run", "regime=massive"]).actor_lr == 1e-3  # for host: mjx reads the suite's
+    assert load_config(["env=cheetah-run", "backend=host", "regime=massive"]).actor_lr == 0.002
     (tmp_path / "configs" / "env" / "ant.yaml").write_text("massive: 0.001\n")
     with pytest.raises(ConfigError, match=r"env/ant.yaml: massive must map keys to values, got 0.001$"):
         load_config(["env=ant", "regime=massive"])

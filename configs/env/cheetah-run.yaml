@@ -4,6 +4,8 @@
 # 721 / 620 (5 seeds each; docs/results.md, "The preset's choices on cheetah-run and
 # walker-run"). On walker-run α's step and the replay learned less, so they are cheetah-run's
 # alone; U = 16 helped there too (configs/env/walker-run.yaml).
+# Measured on Playground's port (mjx); the host's dm_control task reads none of it.
+backends: [mjx]
 massive:
   alpha_lr: 0.0003
   buffer_size: 1000000
