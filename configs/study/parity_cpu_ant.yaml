@@ -21,3 +21,9 @@ cells:
   # seeds on the CPU: the gap in final return (ours 1,581, the peer's 1,765 over three) rests on
   # few seeds.
   - {task: ant, algo: brax-sac, name: brax-sac-seeds-3-4, seed: 3, seeds: 2, steps: 3000000, cost_s: 1900}
+  # Three more seeds a side (5, 6 and 7): with five a side the peer ends 11% above ours on the
+  # CPU (1.4 standard errors over both devices' ten), and the AULCs are level; eight a side say
+  # whether the final gap is the seeds' noise.
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-5-7, regime: massive, seeds: 3, steps: 3000000, cost_s: 1900,
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=5]}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-5-7, seed: 5, seeds: 3, steps: 3000000, cost_s: 2700}
