@@ -24,6 +24,6 @@ cells:
   # Three more seeds a side (5, 6 and 7): with five a side the peer ends 11% above ours on the
   # CPU (1.4 standard errors over both devices' ten), and the AULCs are level; eight a side say
   # whether the final gap is the seeds' noise.
-  - {task: ant, algo: sac, name: sac-brax-profile-seeds-5-7, regime: massive, seeds: 3, steps: 3000000, cost_s: 1900,
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-5-7, regime: massive, seeds: 3, steps: 3000000, cost_s: 1200,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=5]}
-  - {task: ant, algo: brax-sac, name: brax-sac-seeds-5-7, seed: 5, seeds: 3, steps: 3000000, cost_s: 2700}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-5-7, seed: 5, seeds: 3, steps: 3000000, cost_s: 1750}
