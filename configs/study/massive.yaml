@@ -180,3 +180,10 @@ cells:
      steps: 2000000, cost_s: 330, extra: [parallel_envs=128, updates_per_step=32, ensemble_size=2, actor_lr=0.001, critic_lr=0.001, buffer_size=1000000, alpha_lr=0.0003]}
   - {task: cheetah-run, algo: brax-sac, name: brax-sac-u32, seeds: 5, steps: 2000000, cost_s: 1150,
      extra: {max_replay_size: 1000000, grad_updates_per_step: 32}}
+  # The ant parity on the GPU at five more seeds a side (5-9), the peer now scored on our
+  # episodes too (eval/return_our_episodes, which its first five seeds predate): on the CPU at
+  # this shape, eight seeds a side are level on the same episodes (docs/results.md), where the
+  # GPU's five a side, each on its own episodes, are 12% apart.
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-5-9, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=5]}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-5-9, seed: 5, seeds: 5, steps: 3000000, cost_s: 450}
