@@ -3,10 +3,11 @@
 Brax SAC steps a Brax task through ``brax.envs.training.wrap`` and a Playground task through
 ``mujoco_playground.wrapper.wrap_for_brax_training`` (a time limit, then a restart from each
 env's cached first state). From the same first states and under the same actions, our
-``MjxVecEnv`` gives the same observations, rewards, ends and time-limit flags, step for step,
-through episodes that end by the time limit and (hopper) by falling. So the peer and our SAC
-rule with ``profile=brax`` learn from the same env stream; what differs between them lies
-elsewhere.
+``MjxVecEnv`` gives the same observations, ends and time-limit flags, step for step, through
+episodes that end by the time limit and (hopper) by falling, and the same rewards to the last
+bit or two: each side's step is its own XLA program, and on some CPUs the two sum a reward's
+terms in different orders. So the peer and our SAC rule with ``profile=brax`` learn from the
+same env stream; what differs between them lies elsewhere.
 """
 
 import jax
@@ -62,7 +63,7 @@ def test_our_env_with_first_state_resets_steps_as_brax_sacs_training_env(name, w
         state, out = step(state, action)
         their_state = their_step(their_state, action)
         np.testing.assert_array_equal(out.obs, their_state.obs)  # after a restart: the first state's
-        np.testing.assert_array_equal(out.reward, their_state.reward)
+        np.testing.assert_allclose(out.reward, their_state.reward, rtol=1e-6, atol=1e-6)
         np.testing.assert_array_equal(out.terminated | out.truncated, their_state.done.astype(bool))
         np.testing.assert_array_equal(out.truncated, their_state.info["truncation"].astype(bool))
         ends += int(out.terminated.sum()), int(out.truncated.sum())
