@@ -30,6 +30,6 @@ cells:
   # Three more a side (8, 9 and 10): at eight a side ours end 4.3% below the peer on the same
   # episodes (0.4 standard errors), inside the 5% the parity target allows but near it; eleven
   # a side say whether that holds.
-  - {task: ant, algo: sac, name: sac-brax-profile-seeds-8-10, regime: massive, seeds: 3, steps: 3000000, cost_s: 1200,
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-8-10, regime: massive, seeds: 3, steps: 3000000, cost_s: 1500,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=8]}
-  - {task: ant, algo: brax-sac, name: brax-sac-seeds-8-10, seed: 8, seeds: 3, steps: 3000000, cost_s: 1750}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-8-10, seed: 8, seeds: 3, steps: 3000000, cost_s: 2200}
