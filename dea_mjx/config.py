@@ -105,9 +105,11 @@ class Config:
     ensemble_size: int = key(2, "N, critics in the ensemble (>= 2)")
     hidden_sizes: tuple[int, ...] = key((256, 256), "MLP widths of actor and critics")
     critic_layer_norm: bool = key(False, "LayerNorm in each critic hidden layer")
-    critic_members: str = key("auto", "how the N critics run: vmap (one batched matmul per layer) | "
-                                      "loop (member by member) | auto (loop on a CPU with critic_layer_norm, else vmap)",
-                              choices=("auto", "vmap", "loop"))
+    critic_members: str = key("auto", "how the N critics run: vmap (one batched matmul per layer, the "
+                                      "first layer one matmul over all members' kernels) | batched (the "
+                                      "inputs broadcast per member: no kernel transposes on a GPU) | loop "
+                                      "(member by member) | auto (loop on a CPU with critic_layer_norm, else vmap)",
+                              choices=("auto", "vmap", "batched", "loop"))
     matmul_dtype: str = key("float32", "operands of the networks' matmuls: float32 | bfloat16 (float32 "
                                        "accumulation; changes the numerics, an accelerator option)",
                             choices=MATMUL_DTYPES)

@@ -126,21 +126,21 @@ class Parts(NamedTuple):
     all_mean: Callable  # mean over data-parallel devices (identity on one device)
 
 
-def critic_loop(cfg) -> bool:
-    """Whether the critics run member by member. ``auto`` picks the loop on a CPU when the
+def critic_form(cfg) -> str:
+    """How the critics run (``EnsembleCritic.form``). ``auto`` picks the loop on a CPU when the
     critics have LayerNorm: XLA:CPU reduces the vmapped ``[N, B, F]`` activations over their
     middle axis (LayerNorm's scale and bias gradients) far slower than N ``[B, F]`` arrays over
-    their first; without LayerNorm, and on accelerators, the batched form is as fast or faster."""
+    their first; without LayerNorm, and on accelerators, the vmapped form is as fast or faster."""
     if cfg.critic_members == "auto":
-        return cfg.critic_layer_norm and jax.default_backend() == "cpu"
-    return cfg.critic_members == "loop"
+        return "loop" if cfg.critic_layer_norm and jax.default_backend() == "cpu" else "vmap"
+    return cfg.critic_members
 
 
 def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
     """The actor and the ensemble critic a config describes."""
     actor = Actor(action_size, tuple(cfg.hidden_sizes), cfg.matmul_dtype, cfg.policy_std, cfg.kernel_init)
     critic = EnsembleCritic(cfg.ensemble_size, tuple(cfg.hidden_sizes), cfg.critic_layer_norm,
-                            loop=critic_loop(cfg), matmul_dtype=cfg.matmul_dtype,
+                            form=critic_form(cfg), matmul_dtype=cfg.matmul_dtype,
                             layer_norm_at=cfg.layer_norm_at, kernel_init=cfg.kernel_init)
     return actor, critic
 

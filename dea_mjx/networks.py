@@ -137,17 +137,23 @@ class Critic(nn.Module):
 class EnsembleCritic(nn.Module):
     """N critics as one module via ``nn.vmap``: each member gets its own init; output ``[N, B]``.
 
-    The parameters are always stacked on a leading member axis. ``loop`` applies them member
-    by member (N matmuls per layer) instead of as one batched matmul: the same function, up
-    to float rounding in the reductions. On a CPU with LayerNorm the loop is the faster one
-    (the benchmark's ``members`` mode measures it); on a GPU the batched form launches one
-    kernel per layer for all members.
+    The parameters are always stacked on a leading member axis; ``form`` says how they run,
+    the same function in each up to float rounding in the reductions:
+
+    - ``vmap``: one input for all members. XLA folds the first layer of all members into one
+      matmul, ``[B, in] · [in, N · out]``, so on a GPU it transposes the stored ``[N, in, out]``
+      kernels (online and target) to that layout on every pass.
+    - ``batched``: the input broadcast on the member axis, so that every layer, the first too,
+      is a batched matmul over the kernels as they are stored: no transposes of them.
+    - ``loop``: member by member, N matmuls per layer. On a CPU with LayerNorm the loop is the
+      faster one (the benchmark's ``members`` mode measures it); on a GPU the batched forms
+      launch one kernel per layer for all members.
     """
 
     ensemble_size: int
     hidden: Sequence[int] = (256, 256)
     layer_norm: bool = False
-    loop: bool = False
+    form: str = "vmap"
     matmul_dtype: str = "float32"
     layer_norm_at: str = "pre_activation"
     kernel_init: str = "lecun_normal"
@@ -155,16 +161,19 @@ class EnsembleCritic(nn.Module):
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         member_args = (self.hidden, self.layer_norm, self.matmul_dtype, self.layer_norm_at, self.kernel_init)
-        if self.loop and not self.is_initializing():
+        if self.form == "loop" and not self.is_initializing():
             stacked = self.variables["params"]["members"]
             member = Critic(*member_args)
             return jnp.stack([member.apply({"params": jax.tree.map(lambda w: w[i], stacked)}, obs, action)
                               for i in range(self.ensemble_size)])
+        shared = self.form == "vmap" or self.is_initializing()  # one init either way
+        if not shared:
+            obs, action = (jnp.broadcast_to(x, (self.ensemble_size,) + x.shape) for x in (obs, action))
         members = nn.vmap(
             Critic,
             variable_axes={"params": 0},
             split_rngs={"params": True},
-            in_axes=None,
+            in_axes=None if shared else 0,
             out_axes=0,
             axis_size=self.ensemble_size,
         )

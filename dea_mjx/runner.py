@@ -21,7 +21,7 @@ from dea_mjx import backends, parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
 from dea_mjx.config import Config, ConfigError, env_presets
 from dea_mjx.io import POLICY_FILE, host_description, write_atomic, write_json
-from dea_mjx.learner import critic_loop
+from dea_mjx.learner import critic_form
 from dea_mjx.logger import MetricsLogger, truncate_metrics
 from dea_mjx.programs import Programs, cache_label, enable_cache, fingerprint
 from dea_mjx.train import estimate_bytes
@@ -57,7 +57,7 @@ def write_config(cfg: Config, out: Path, backend: backends.Backend, spread: para
     resolved["derived"] = {"replay_ratio": cfg.replay_ratio, "vector_steps": cfg.vector_steps,
                            "total_updates": total_updates(cfg, backend),
                            "platform": jax.default_backend(),
-                           "critic_members": "loop" if critic_loop(cfg) else "vmap", **spread.describe()}
+                           "critic_members": critic_form(cfg), **spread.describe()}
     write_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(resolved)))
 
 

@@ -8,7 +8,7 @@ from conftest import random_batch
 
 from dea_mjx import aggregation as agg
 from dea_mjx.config import Config
-from dea_mjx.learner import critic_loop, make_learner
+from dea_mjx.learner import critic_form, make_learner
 from dea_mjx.rules import RULES, kappa_bar_loss, kappa_loss, unread_keys
 
 GAMMA = 0.99
@@ -161,34 +161,36 @@ def test_update_traces_once_and_members_differ(n, batch):
         assert np.isfinite(float(metrics[name])), name
 
 
+@pytest.mark.parametrize("form", ["loop", "batched"])
 @pytest.mark.parametrize("layer_norm", [False, True])
-def test_looped_critics_compute_what_the_vmapped_ones_do(layer_norm, batch):
+def test_each_critic_form_computes_what_the_vmapped_one_does(form, layer_norm, batch):
     # critic_members changes how the members run, not what they compute: the same init (one
     # parameter tree), and one DEA update equal up to float rounding.
     key, runs = jax.random.PRNGKey(3), {}
-    for members in ("vmap", "loop"):
+    for members in ("vmap", form):
         spec = Config(ensemble_size=3, hidden_sizes=(32, 32), critic_layer_norm=layer_norm,
                       critic_members=members)
         learner = make_learner(spec, 5, 2)
-        assert learner.critic.loop == (members == "loop")
+        assert learner.critic.form == members
         init = learner.init(jax.random.PRNGKey(0))
         runs[members] = (init, *learner.update(init, batch, key))
-    (init_v, state_v, m_v), (init_l, state_l, m_l) = runs["vmap"], runs["loop"]
-    assert jax.tree.structure(init_v) == jax.tree.structure(init_l)
-    for a, b in zip(jax.tree.leaves(init_v), jax.tree.leaves(init_l)):
+    (init_v, state_v, m_v), (init_f, state_f, m_f) = runs["vmap"], runs[form]
+    assert jax.tree.structure(init_v) == jax.tree.structure(init_f)
+    for a, b in zip(jax.tree.leaves(init_v), jax.tree.leaves(init_f)):
         np.testing.assert_array_equal(a, b)
     for name in ("critic/loss", "critic/target_mean", "actor/loss", "kappa/bar", "kappa/actor"):
-        np.testing.assert_allclose(m_l[name], m_v[name], rtol=1e-5, atol=1e-6, err_msg=name)
-    for a, b in zip(jax.tree.leaves(state_l.critic_params), jax.tree.leaves(state_v.critic_params)):
+        np.testing.assert_allclose(m_f[name], m_v[name], rtol=1e-5, atol=1e-6, err_msg=name)
+    for a, b in zip(jax.tree.leaves(state_f.critic_params), jax.tree.leaves(state_v.critic_params)):
         np.testing.assert_allclose(a, b, atol=1e-6)
 
 
 def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu():
     on_cpu = jax.default_backend() == "cpu"
-    assert critic_loop(Config(critic_layer_norm=True)) == on_cpu
-    assert not critic_loop(Config(critic_layer_norm=False))
-    assert critic_loop(Config(critic_members="loop"))
-    assert not critic_loop(Config(critic_members="vmap", critic_layer_norm=True))
+    assert critic_form(Config(critic_layer_norm=True)) == ("loop" if on_cpu else "vmap")
+    assert critic_form(Config(critic_layer_norm=False)) == "vmap"
+    assert critic_form(Config(critic_members="loop")) == "loop"
+    assert critic_form(Config(critic_members="batched", critic_layer_norm=True)) == "batched"
+    assert critic_form(Config(critic_members="vmap", critic_layer_norm=True)) == "vmap"
 
 
 def test_policy_delay_updates_actor_every_kth_step(batch):

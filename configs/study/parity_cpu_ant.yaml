@@ -33,3 +33,10 @@ cells:
   - {task: ant, algo: sac, name: sac-brax-profile-seeds-8-10, regime: massive, seeds: 3, steps: 3000000, cost_s: 1500,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=8]}
   - {task: ant, algo: brax-sac, name: brax-sac-seeds-8-10, seed: 8, seeds: 3, steps: 3000000, cost_s: 2200}
+  # Three more a side (11, 12 and 13): at eleven a side ours end 9.3% below the peer on the same
+  # episodes (1.1 standard errors), the AULC 4.8%; the final evaluations swing by hundreds
+  # between 2.5M and 3M steps on both sides, so fourteen a side say more than a bisection of
+  # draws whose laws the exact tests show equal.
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-11-13, regime: massive, seeds: 3, steps: 3000000, cost_s: 1500,
+     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=11]}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-11-13, seed: 11, seeds: 3, steps: 3000000, cost_s: 2000}

@@ -192,6 +192,15 @@ def mode_kappa(args, s: Sizes, emit) -> None:
     side_by_side(args, s, emit, "kappa_critics", values, values, "pre_update_over_updated")
 
 
+def mode_batched(args, s: Sizes, emit) -> None:
+    """``critic_members=vmap`` beside ``batched``, interleaved: the critics' first layer one
+    matmul over all members' kernels (transposed to that layout on every pass on a GPU) or a
+    batched matmul over the kernels as stored; the faithful N = 10, UTD 20 update at 1 and 10
+    seeds, and with ``--envs`` the massive preset's DEA chunk."""
+    forms = ("vmap", "batched")
+    side_by_side(args, s, emit, "critic_members", forms, forms, "batched_over_vmap")
+
+
 def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
     """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
     update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
@@ -261,7 +270,7 @@ MODES: dict[str, Callable] = {
     "massive": mode_massive, "peer": mode_peer, "pair": mode_pair, "preset": mode_preset,
     "compile": mode_compile, "replay": mode_replay, "sbx": mode_sbx, "members": mode_members,
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
-    "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa,
+    "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa, "batched": mode_batched,
 }
 
 
@@ -279,8 +288,8 @@ def main(argv=None) -> int:
                             f"{name} ({fn.__doc__.strip().splitlines()[0].rstrip('.,:')})" for name, fn in MODES.items()))
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset and loop rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a config setting for our preset, pair, compile, loop, launches, dtype, unroll "
-                        "and kappa rows (repeatable)")
+                        help="a config setting for our preset, pair, compile, loop, launches, dtype, unroll, "
+                        "kappa and batched rows (repeatable)")
     parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
                         "(env_workers and eval_workers; 0 = the envs in the run's own process)")
     parser.add_argument("--out", type=Path)
