@@ -222,6 +222,22 @@ def time_to_reach(run: dict, target: float) -> float:
     return float(elapsed[hit[0]]) if hit.size else float("nan")
 
 
+def standard_error(x: np.ndarray) -> float:
+    """The standard error of the seeds' mean (NaN below two seeds)."""
+    x = x[np.isfinite(x)]
+    return float(np.std(x, ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
+
+
+def final_on_our_episodes(run: dict, finals: np.ndarray) -> np.ndarray:
+    """Each seed's final return on the episodes our evaluation plays: ours are scored on them
+    by definition; the peer where it logged ``eval/return_our_episodes`` (NaN where it did not),
+    so that a table compares the two sides on the same episodes."""
+    if run["cfg"]["algo"] != "brax-sac":
+        return finals
+    _, values = series(run, "eval/return_our_episodes")
+    return values[-1] if len(values) else np.full(finals.shape, np.nan)
+
+
 def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
     if any("label" not in run for run in runs):
         label_variants(runs)
@@ -230,17 +246,20 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
         groups[(run["cfg"]["env"], run["label"])].append(run)
     table = []
     for (env, algo), members in sorted(groups.items()):
-        finals, aulcs = [], []
+        finals, aulcs, on_ours = [], [], []
         for run in members:
             steps, values = series(run, "eval/return")
             if len(steps) == 0:
                 continue
             finals.extend(values[-1])
             aulcs.extend(aulc(steps, values))
-        finals, aulcs = np.asarray(finals), np.asarray(aulcs)
+            on_ours.extend(final_on_our_episodes(run, values[-1]))
+        finals, aulcs, on_ours = np.asarray(finals), np.asarray(aulcs), np.asarray(on_ours)
         lo, hi = bootstrap_ci(finals)
         table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),
                       "final": float(np.nanmean(finals)) if finals.size else float("nan"),
+                      "final_se": standard_error(finals),
+                      "final_our_episodes": float(np.mean(on_ours)) if on_ours.size else float("nan"),
                       "iqm": iqm(finals), "iqm_lo": lo, "iqm_hi": hi,
                       "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
                       "card": ", ".join(sorted({card for r in members for card in r.get("card", ())})) or "—",
@@ -276,13 +295,15 @@ def number(x: float) -> str:
 
 
 def markdown(table: list[dict], ranks: dict) -> str:
-    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | card | wall s, all seeds | s to peer final |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| env | algo | seeds | final | IQM [95% CI] | AULC | card | wall s, all seeds | s to peer final "
+             "| final's SE | final, our episodes |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table:
         interval = "—" if r["seeds"] < 2 else f"[{number(r['iqm_lo'])}, {number(r['iqm_hi'])}]"
         lines.append(f"| {r['env']} | {r['algo']} | {r['seeds']} | {number(r['final'])} | "
                      f"{number(r['iqm'])} {interval} | {number(r['aulc'])} | {r['card']} | "
-                     f"{number(r['wall_s'])} | {number(r['s_to_peer_final'])} |")
+                     f"{number(r['wall_s'])} | {number(r['s_to_peer_final'])} | "
+                     f"{number(r['final_se'])} | {number(r['final_our_episodes'])} |")
     if ranks:
         lines += ["", "| algo | avg rank final | avg rank IQM | avg rank AULC |", "|---|---|---|---|"]
         for algo, d in sorted(ranks.items()):

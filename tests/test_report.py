@@ -296,3 +296,24 @@ def test_a_training_metric_is_drawn_at_the_middle_of_the_steps_it_averages(repor
     np.testing.assert_array_equal(report.series(peer, "alpha/value", midpoints=True)[0], [100.0])
     np.testing.assert_array_equal(report.series(ours, "alpha/value", midpoints=True)[0], [50.0, 150.0])
     np.testing.assert_array_equal(report.series(peer, "eval/return")[0], [0.0, 200.0])
+
+
+def test_the_peer_is_also_shown_on_our_episodes_with_each_final_s_standard_error(report, tmp_path):
+    """The column that compares both sides on the same episodes: ours' finals as they are, the
+    peer's ``eval/return_our_episodes`` (a dash where the peer did not log it)."""
+    write_run(tmp_path / "sac", {"env": "ant", "algo": "sac", "seeds": 2}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": [10.0, 30.0]}])
+    for name, seed, own, ours in (("peer0", 0, 50.0, 40.0), ("peer1", 1, 70.0, 20.0)):
+        write_run(tmp_path / name, {"env": "ant", "algo": "brax-sac", "seeds": 1, "seed": seed}, [
+            {"env_steps": 100, "time/elapsed": 1.0, "eval/return": own, "eval/return_our_episodes": ours}])
+    write_run(tmp_path / "old" / "peer", {"env": "hopper", "algo": "brax-sac", "seeds": 1}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": 5.0}])
+    table = report.summarise([report.read_run(p) for p in
+                              (tmp_path / "sac", tmp_path / "peer0", tmp_path / "peer1", tmp_path / "old" / "peer")])
+    rows = {(r["env"], r["algo"]): r for r in table}
+    assert rows[("ant", "sac")]["final_our_episodes"] == 20.0 and rows[("ant", "sac")]["final_se"] == 10.0
+    assert rows[("ant", "brax-sac")]["final"] == 60.0 and rows[("ant", "brax-sac")]["final_our_episodes"] == 30.0
+    assert rows[("ant", "brax-sac")]["final_se"] == 10.0
+    assert np.isnan(rows[("hopper", "brax-sac")]["final_our_episodes"])
+    text = report.markdown(table, {})
+    assert "| 10 | 30 |" in text and "| — | — |" in text  # the hopper peer: one seed, no log of ours
