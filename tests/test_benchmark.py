@@ -262,3 +262,11 @@ def test_a_kept_program_names_its_source_files_relative_to_where_they_were_impor
     hlo = (f'FileNames\n1 "{repo}/dea_mjx/learner.py"\n2 "/some/venv/lib/python3.12/site-packages/flax/linen/linear.py"\n'
            '3 "<frozen runpy>"\n')
     assert without_folders(hlo) == 'FileNames\n1 "dea_mjx/learner.py"\n2 "flax/linen/linear.py"\n3 "<frozen runpy>"\n'
+
+
+def test_a_set_setting_replaces_the_launch_shapes_own():
+    from dea_mjx.bench.counts import SHAPES, overridden
+
+    settings = SHAPES["massive dea N=10"][0]
+    assert overridden(settings, ["critic_members=batched"]) == [s for s in settings if not s.startswith("critic_members")]
+    assert overridden(settings, ["matmul_dtype=bfloat16"]) == settings

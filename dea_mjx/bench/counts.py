@@ -110,6 +110,13 @@ def keep_hlo(folder: Path | None, shape: str, compiled) -> None:
             fp.write(without_folders(compiled.as_text()))
 
 
+def overridden(settings: list[str], sets: list[str]) -> list[str]:
+    """A shape's settings less those ``sets`` give anew (``--set critic_members=batched``
+    replaces the shapes' ``vmap``; a key given twice is an error of the config)."""
+    named = {item.partition("=")[0] for item in sets}
+    return [item for item in settings if item.partition("=")[0] not in named]
+
+
 def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256),
                        hlo: Path | None = None) -> list[dict]:
     """Per update: the launches of ours at each of ``SHAPES`` and of Brax SAC at the massive
@@ -120,6 +127,7 @@ def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256
     rows = []
     widths = f"hidden_sizes=[{','.join(map(str, hidden))}]"
     for name, (settings, batch, updates) in SHAPES.items():
+        settings = overridden(settings, sets)
         compiled = ours_program([*settings, widths, *sets], batch, updates)
         keep_hlo(hlo, f"ours {name}", compiled)
         counted = launches(compiled.as_text())
