@@ -500,6 +500,58 @@ def _plot_kappa(ax_kappa, ax_sum, run: dict, color) -> None:
         ax_sum.plot(steps, np.arctanh(clip(bar[:, s])) + np.arctanh(clip(actor[:, s])), color=color, alpha=0.6)
 
 
+def window_means(run: dict, key: str, windows: list[tuple[float, float]]) -> np.ndarray:
+    """``[W, seeds]``: a training metric (each row a mean over the updates since the row before)
+    averaged over each window ``(a, b)`` of env steps, each row's mean read as constant over its
+    own steps; a window is cut to the steps the run logged (NaN where it logged none of them)."""
+    every = run["rows"]
+    picked = [i for i, r in enumerate(every) if key in r and r[key] is not None and i > 0]
+    seeds = run["cfg"]["seeds"]
+    out = np.full((len(windows), seeds), np.nan)
+    if not picked:
+        return out
+    starts = np.asarray([every[i - 1]["env_steps"] for i in picked], float)
+    ends = np.asarray([every[i]["env_steps"] for i in picked], float)
+    values = np.stack([per_seed(every[i][key], seeds) for i in picked])
+    for w, (a, b) in enumerate(windows):
+        overlap = np.clip(np.minimum(ends, b) - np.maximum(starts, a), 0, None)
+        if overlap.sum() > 0:
+            out[w] = overlap @ values / overlap.sum()
+    return out
+
+
+def signals_table(runs: list[dict], keys: list[str], peer: str = "brax-sac") -> str:
+    """Each label's training metrics against the peer's on the same steps: the peer's log windows
+    (each of its rows a mean since the row before), the other label's means integrated over
+    them; per window and metric the seed means ± their standard errors, the difference in % of
+    the peer's and in standard errors of the difference (z). Brax logs at its evaluations, we
+    log more often: this reads both over the same updates."""
+    lines = ["| env | label | window, env steps | metric | ours ± SE (seeds) | peer ± SE (seeds) | difference | z |",
+             "|---|---|---|---|---|---|---|---|"]
+    for env in sorted({r["cfg"]["env"] for r in runs}):
+        peers = [r for r in runs if r["cfg"]["env"] == env and r["label"] == peer]
+        if not peers:
+            continue
+        every = peers[0]["rows"]
+        windows = [(every[i - 1]["env_steps"], every[i]["env_steps"]) for i, r in enumerate(every)
+                   if i > 0 and any(k in r for k in keys)]
+        for label in sorted({r["label"] for r in runs if r["cfg"]["env"] == env} - {peer}):
+            mine = [r for r in runs if r["cfg"]["env"] == env and r["label"] == label]
+            for key in keys:
+                ours = np.concatenate([window_means(r, key, windows) for r in mine], axis=1)
+                theirs = np.concatenate([window_means(r, key, windows) for r in peers], axis=1)
+                for (a, b), o, t in zip(windows, ours, theirs):
+                    o, t = o[np.isfinite(o)], t[np.isfinite(t)]
+                    if o.size < 2 or t.size < 2:
+                        continue
+                    se_o, se_t = standard_error(o), standard_error(t)
+                    gap = o.mean() - t.mean()
+                    lines.append(f"| {env} | {label} | {a:,.0f}-{b:,.0f} | {key} | {o.mean():.4g} ± {se_o:.2g} ({o.size}) | "
+                                 f"{t.mean():.4g} ± {se_t:.2g} ({t.size}) | {100 * gap / abs(t.mean()):+.1f}% | "
+                                 f"{gap / np.hypot(se_o, se_t):+.1f} |")
+    return "\n".join(lines)
+
+
 def unfinished_cell(run: Path, named: Path) -> Path | None:
     """The unfinished study cell (``*.partial``, or ``*.running``: an attempt under way) that
     holds a run folder, looked for from the run up to the folder named on the command line
@@ -521,6 +573,9 @@ def main(argv=None) -> int:
     parser.add_argument("--metrics", metavar="KEY,...", type=lambda v: [k for k in v.split(",") if k],
                         default=[], help="also draw these logged metrics over env steps, a panel each, "
                         "in <env>_metrics.png (for example alpha/value,actor/entropy)")
+    parser.add_argument("--signals", metavar="KEY,...", type=lambda v: [k for k in v.split(",") if k],
+                        default=[], help="compare these training metrics with the peer's (brax-sac) over "
+                        "the peer's log windows, in signals.md (for example alpha/value,critic/loss)")
     args = parser.parse_args(argv)
     if args.until is not None and args.until <= 0:
         parser.error(f"--until must be a positive number of env steps, got {args.until}")
@@ -546,10 +601,11 @@ def main(argv=None) -> int:
     if args.until is not None:
         runs = [until(run, args.until) for run in runs]
     label_variants(runs)
-    unknown = [k for k in args.metrics if k not in logged_keys(runs) or k in ("env_steps", "time/learning")]
-    if unknown:
-        parser.error(f"--metrics {','.join(unknown)}: no run logged it; they log "
-                     f"{', '.join(sorted(logged_keys(runs) - {'env_steps', 'time/learning'}))}")
+    for flag, asked in (("--metrics", args.metrics), ("--signals", args.signals)):
+        unknown = [k for k in asked if k not in logged_keys(runs) or k in ("env_steps", "time/learning")]
+        if unknown:
+            parser.error(f"{flag} {','.join(unknown)}: no run logged it; they log "
+                         f"{', '.join(sorted(logged_keys(runs) - {'env_steps', 'time/learning'}))}")
     args.out.mkdir(parents=True, exist_ok=True)
     table = summarise(runs)
     ranks = average_ranks(table)
@@ -562,6 +618,10 @@ def main(argv=None) -> int:
         writer.writeheader()
         writer.writerows(table)
     plots = plot(runs, args.out) + (plot_metrics(runs, args.metrics, args.out) if args.metrics else [])
+    if args.signals:
+        signals = signals_table(runs, args.signals)
+        (args.out / "signals.md").write_text(signals + "\n")
+        print(signals)
     print(text)
     print(f"wrote {args.out / 'summary.md'}, {args.out / 'summary.csv'} and {len(plots)} plot(s)")
     return 0

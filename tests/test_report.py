@@ -317,3 +317,26 @@ def test_the_peer_is_also_shown_on_our_episodes_with_each_final_s_standard_error
     assert np.isnan(rows[("hopper", "brax-sac")]["final_our_episodes"])
     text = report.markdown(table, {})
     assert "| 10 | 30 |" in text and "| — | — |" in text  # the hopper peer: one seed, no log of ours
+
+
+def test_training_signals_are_compared_over_the_peers_own_windows(report, tmp_path):
+    """Ours log every 100 steps, the peer every 300: ours' means integrated over the peer's
+    windows (hand-computed), each row read as constant over its own steps."""
+    write_run(tmp_path / "sac", {"env": "ant", "algo": "sac", "seeds": 2}, [
+        {"env_steps": 0, "time/elapsed": 0.0},
+        {"env_steps": 100, "time/elapsed": 1.0, "alpha/value": [1.0, 3.0]},
+        {"env_steps": 200, "time/elapsed": 2.0, "alpha/value": [2.0, 4.0]},
+        {"env_steps": 300, "time/elapsed": 3.0, "alpha/value": [6.0, 8.0], "eval/return": [1.0, 1.0]}])
+    for seed, alpha in ((0, 3.0), (1, 5.0)):
+        write_run(tmp_path / f"peer{seed}", {"env": "ant", "algo": "brax-sac", "seeds": 1, "seed": seed}, [
+            {"env_steps": 0, "time/elapsed": 0.0, "eval/return": 0.0},
+            {"env_steps": 150, "time/elapsed": 1.0, "alpha/value": alpha},
+            {"env_steps": 300, "time/elapsed": 2.0, "alpha/value": alpha + 2, "eval/return": 1.0}])
+    runs = [report.read_run(tmp_path / d) for d in ("sac", "peer0", "peer1")]
+    report.label_variants(runs)
+    means = report.window_means(runs[0], "alpha/value", [(0, 150), (150, 300), (250, 400)])
+    np.testing.assert_allclose(means, [[4 / 3, 10 / 3], [14 / 3, 20 / 3], [6.0, 8.0]])  # 150-300: (50·2 + 100·6) / 150
+    text = report.signals_table(runs, ["alpha/value"])
+    # 0-150: ours (4/3 + 10/3) / 2 = 2.333 ± 1, the peer 4 ± 1: -41.7%, z = -1.667 / √2 = -1.2
+    assert "| ant | sac | 0-150 | alpha/value | 2.333 ± 1 (2) | 4 ± 1 (2) | -41.7% | -1.2 |" in text
+    assert "| ant | sac | 150-300 | alpha/value | 5.667 ± 1 (2) | 6 ± 1 (2) | -5.6% | -0.2 |" in text
