@@ -530,9 +530,10 @@ def signals_table(runs: list[dict], keys: list[str], peer: str = "brax-sac") -> 
              "|---|---|---|---|---|---|---|---|"]
     for env in sorted({r["cfg"]["env"] for r in runs}):
         peers = [r for r in runs if r["cfg"]["env"] == env and r["label"] == peer]
-        if not peers:
+        logging = [r for r in peers if any(k in row for row in r["rows"] for k in keys)]
+        if not logging:
             continue
-        every = peers[0]["rows"]
+        every = logging[0]["rows"]
         windows = [(every[i - 1]["env_steps"], every[i]["env_steps"]) for i, r in enumerate(every)
                    if i > 0 and any(k in r for k in keys)]
         for label in sorted({r["label"] for r in runs if r["cfg"]["env"] == env} - {peer}):

@@ -191,17 +191,21 @@ def resume_from(out: Path, cell: dict, running: Path) -> list[dict]:
 
 def command(cell: dict, run_dir: Path) -> list[str]:
     steps, seeds = int(cell["steps"]), int(cell["seeds"])
+    # ``eval_episodes``: episodes per evaluation on either side (10 unless a cell says; the
+    # peer's own evaluation and its final one on our episodes alike).
+    episodes = int(cell.get("eval_episodes", 10))
     if cell["algo"] == "brax-sac":
         sets = [f"{k}={json.dumps(v)}" for k, v in (cell.get("extra") or {}).items()]
         return [sys.executable, "-m", "dea_mjx.peer", "--env", cell["task"],  # run from ROOT
                 "--seeds", str(seeds), "--steps", str(steps), "--num-evals", str(EVALS + 1),
+                "--eval-episodes", str(episodes),
                 *(["--seed", str(cell["seed"])] if "seed" in cell else []),
                 "--out", str(run_dir), *(["--set", *sets] if sets else [])]
     keys = {"env": cell["task"], "algo": cell["algo"], "regime": cell.get("regime", ""),
             # Rounded up: rounded down, the sixth fell a few steps before the end and the end
             # was evaluated again (100k steps: at 99,996 and at 100,000), a seventh evaluation.
             "total_steps": steps, "seeds": seeds, "eval_every": -(-steps // EVALS),
-            "log_every": -(-steps // (2 * EVALS)), "eval_episodes": 10, "keep": 1,
+            "log_every": -(-steps // (2 * EVALS)), "eval_episodes": episodes, "keep": 1,
             **({"seed": cell["seed"]} if "seed" in cell else {})}
     keys |= extra_keys(cell)  # the cell's own keys replace the study's defaults
     return [sys.executable, "-m", "dea_mjx.run", *(f"{k}={v}" for k, v in keys.items()),

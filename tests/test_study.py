@@ -372,6 +372,18 @@ def test_every_committed_study_cell_of_ours_is_a_valid_run(tmp_path):
             assert cfg.env == cell["task"] and cfg.algo == cell["algo"], (spec.name, cell)
 
 
+def test_a_cells_eval_episodes_reach_ours_and_the_peer_alike():
+    """``eval_episodes``: both sides evaluate on that many episodes (10 unless the cell says)."""
+    from dea_mjx.config import load_config
+
+    ours = {"task": "ant", "algo": "sac", "regime": "massive", "seeds": 2, "steps": 3000, "name": "s"}
+    for cell, episodes in ((ours, 10), (ours | {"eval_episodes": 100}, 100)):
+        keys = [a for a in study.command(cell, "RUN")[3:] if not a.startswith("out_dir=")]
+        assert load_config(keys).eval_episodes == episodes
+        peer = study.command(cell | {"algo": "brax-sac"}, "RUN")
+        assert peer[peer.index("--eval-episodes") + 1] == str(episodes)
+
+
 def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
     """A preset whose defaults change (the massive search's winners) must not silently change
     what a committed cell means: each finished cell of ours, its command made again from its

@@ -182,8 +182,11 @@ cells:
      extra: {max_replay_size: 1000000, grad_updates_per_step: 32}}
   # The ant parity on the GPU at five more seeds a side (5-9), the peer now scored on our
   # episodes too (eval/return_our_episodes, which its first five seeds predate): on the CPU at
-  # this shape, eleven seeds a side are 9% apart on the same episodes (1.1 standard errors,
-  # docs/results.md), the GPU's five a side 12% on each side's own.
-  - {task: ant, algo: sac, name: sac-brax-profile-seeds-5-9, regime: massive, seeds: 5, steps: 3000000, cost_s: 110,
-     extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=5]}
-  - {task: ant, algo: brax-sac, name: brax-sac-seeds-5-9, seed: 5, seeds: 5, steps: 3000000, cost_s: 450}
+  # this shape, fourteen seeds a side are 10% apart on the same episodes (1.5 standard errors,
+  # docs/results.md), the GPU's five a side 12% on each side's own. 100 episodes per
+  # evaluation: on ten, one policy's final return moves by about 290 between two sets of
+  # episodes, most of a seed's spread (docs/results.md).
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-5-9, regime: massive, seeds: 5, steps: 3000000, cost_s: 120,
+     eval_episodes: 100, extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=5]}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-5-9, seed: 5, seeds: 5, steps: 3000000, cost_s: 470,
+     eval_episodes: 100}

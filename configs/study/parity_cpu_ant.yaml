@@ -40,3 +40,11 @@ cells:
   - {task: ant, algo: sac, name: sac-brax-profile-seeds-11-13, regime: massive, seeds: 3, steps: 3000000, cost_s: 1500,
      extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=11]}
   - {task: ant, algo: brax-sac, name: brax-sac-seeds-11-13, seed: 11, seeds: 3, steps: 3000000, cost_s: 2000}
+  # Three more a side (14, 15 and 16), each evaluation on 100 episodes: at fourteen a side the
+  # seed means are 10% apart on the same episodes (1.5 standard errors), and on ten episodes one
+  # policy's final return moves by about 290 between two sets of episodes, most of a seed's
+  # spread (docs/results.md); at 100 that noise is about a third.
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-14-16, regime: massive, seeds: 3, steps: 3000000, cost_s: 1700,
+     eval_episodes: 100, extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=14]}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-14-16, seed: 14, seeds: 3, steps: 3000000, cost_s: 2300,
+     eval_episodes: 100}
