@@ -182,7 +182,7 @@ cells:
      extra: {max_replay_size: 1000000, grad_updates_per_step: 32}}
   # The ant parity on the GPU at five more seeds a side (5-9), the peer now scored on our
   # episodes too (eval/return_our_episodes, which its first five seeds predate): on the CPU at
-  # this shape, fourteen seeds a side are 10% apart on the same episodes (1.5 standard errors,
+  # this shape, seventeen seeds a side are 7% apart on the same episodes (1.2 standard errors,
   # docs/results.md), the GPU's five a side 12% on each side's own. 100 episodes per
   # evaluation: on ten, one policy's final return moves by about 290 between two sets of
   # episodes, most of a seed's spread (docs/results.md).
