@@ -232,7 +232,7 @@ def final_on_our_episodes(run: dict, finals: np.ndarray) -> np.ndarray:
     """Each seed's final return on the episodes our evaluation plays: ours are scored on them
     by definition; the peer where it logged ``eval/return_our_episodes`` (NaN where it did not),
     so that a table compares the two sides on the same episodes."""
-    if run["cfg"]["algo"] != "brax-sac":
+    if run["cfg"]["algo"] not in PEERS:
         return finals
     _, values = series(run, "eval/return_our_episodes")
     return values[-1] if len(values) else np.full(finals.shape, np.nan)
