@@ -108,7 +108,8 @@ class Config:
     critic_members: str = key("auto", "how the N critics run: vmap (one batched matmul per layer, the "
                                       "first layer one matmul over all members' kernels) | batched (the "
                                       "inputs broadcast per member: no kernel transposes on a GPU) | loop "
-                                      "(member by member) | auto (loop on a CPU with critic_layer_norm, else vmap)",
+                                      "(member by member) | auto (on a CPU loop with critic_layer_norm, else vmap; "
+                                      "batched on an accelerator)",
                               choices=("auto", "vmap", "batched", "loop"))
     matmul_dtype: str = key("float32", "operands of the networks' matmuls: float32 | bfloat16 (float32 "
                                        "accumulation; changes the numerics, an accelerator option)",

@@ -130,9 +130,13 @@ def critic_form(cfg) -> str:
     """How the critics run (``EnsembleCritic.form``). ``auto`` picks the loop on a CPU when the
     critics have LayerNorm: XLA:CPU reduces the vmapped ``[N, B, F]`` activations over their
     middle axis (LayerNorm's scale and bias gradients) far slower than N ``[B, F]`` arrays over
-    their first; without LayerNorm, and on accelerators, the vmapped form is as fast or faster."""
+    their first. Elsewhere on a CPU it picks ``vmap`` (XLA:CPU emits no kernel transposes for
+    ``batched`` to save), and on an accelerator ``batched``: it spares the kernels that copy the
+    critics' first-layer kernels into one matmul's layout each update (docs/benchmarks.md)."""
     if cfg.critic_members == "auto":
-        return "loop" if cfg.critic_layer_norm and jax.default_backend() == "cpu" else "vmap"
+        if jax.default_backend() == "cpu":
+            return "loop" if cfg.critic_layer_norm else "vmap"
+        return "batched"
     return cfg.critic_members
 
 

@@ -184,13 +184,14 @@ def test_each_critic_form_computes_what_the_vmapped_one_does(form, layer_norm, b
         np.testing.assert_allclose(a, b, atol=1e-6)
 
 
-def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu():
-    on_cpu = jax.default_backend() == "cpu"
-    assert critic_form(Config(critic_layer_norm=True)) == ("loop" if on_cpu else "vmap")
-    assert critic_form(Config(critic_layer_norm=False)) == "vmap"
-    assert critic_form(Config(critic_members="loop")) == "loop"
-    assert critic_form(Config(critic_members="batched", critic_layer_norm=True)) == "batched"
-    assert critic_form(Config(critic_members="vmap", critic_layer_norm=True)) == "vmap"
+def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu_and_batches_on_an_accelerator(monkeypatch):
+    for backend, with_norm, without in (("cpu", "loop", "vmap"), ("gpu", "batched", "batched")):
+        monkeypatch.setattr(jax, "default_backend", lambda: backend)
+        assert critic_form(Config(critic_layer_norm=True)) == with_norm, backend
+        assert critic_form(Config(critic_layer_norm=False)) == without, backend
+        assert critic_form(Config(critic_members="loop")) == "loop"
+        assert critic_form(Config(critic_members="batched", critic_layer_norm=True)) == "batched"
+        assert critic_form(Config(critic_members="vmap", critic_layer_norm=True)) == "vmap"
 
 
 def test_policy_delay_updates_actor_every_kth_step(batch):

@@ -22,12 +22,12 @@ import jax.numpy as jnp
 from dea_mjx.bench.kernels import launches
 
 OBS, ACT = 27, 8  # ant's
-# name -> (settings of ours, batch, U). The critics batched as on an accelerator (``auto``
-# loops them on a CPU with LayerNorm, N matmul chains instead of one batched one).
+# name -> (settings of ours, batch, U). The critics in the form ``auto`` picks on an
+# accelerator (on a CPU with LayerNorm it loops them, N matmul chains instead of one batched one).
 SHAPES = {
-    "massive sac N=2": (["regime=massive", "algo=sac", "ensemble_size=2", "critic_members=vmap"], 512, 8),
-    "massive dea N=10": (["regime=massive", "algo=dea", "ensemble_size=10", "critic_members=vmap"], 512, 8),
-    "faithful dea N=10": (["regime=sample_efficient", "algo=dea", "ensemble_size=10", "critic_members=vmap"], 256, 20),
+    "massive sac N=2": (["regime=massive", "algo=sac", "ensemble_size=2", "critic_members=batched"], 512, 8),
+    "massive dea N=10": (["regime=massive", "algo=dea", "ensemble_size=10", "critic_members=batched"], 512, 8),
+    "faithful dea N=10": (["regime=sample_efficient", "algo=dea", "ensemble_size=10", "critic_members=batched"], 256, 20),
 }
 
 
