@@ -3,8 +3,10 @@
 For each task × algorithm (grouped from each run's config.yaml): final return, IQM across
 seeds with a percentile-bootstrap 95% interval, AULC (the area under the learning curve
 over env steps, normalised by its length: each evaluation stands for the steps since the one
-before, so an untrained step-0 point counts nothing and runs on other schedules compare), and
-average ranks per metric as in the paper's Table 3. Plots: learning curves (mean and min-max
+before, so an untrained step-0 point counts nothing and runs on other schedules compare),
+average ranks per metric as in the paper's Table 3, and each row's gap to the peer (Brax SAC)
+where it ran on that task: the difference of seed means with Welch's interval and p-value, on
+the same evaluation episodes where the peer logged them. Plots: learning curves (mean and min-max
 band per algorithm), κ̄ and κ trajectories per seed (the paper's Fig. 1), ensemble
 disagreement over training. ``--until STEPS`` reads every run only up to that many env steps,
 so runs of different lengths (a study cell cut short, named by its ``.partial`` folder, beside
@@ -77,6 +79,9 @@ PEERS = ("brax-sac",)
 # A peer's own settings (Brax's names) that make two of its cells different experiments.
 PEER_VARIANT_KEYS = {"grad_updates_per_step": "U", "num_envs": "envs", "batch_size": "batch",
                      "max_replay_size": "replay", "learning_rate": "lr"}
+# The same settings under our names: which of the peer's cells a row of ours compares with.
+PEER_AS_OURS = {"grad_updates_per_step": "updates_per_step", "num_envs": "parallel_envs",
+                "batch_size": "batch_size", "max_replay_size": "buffer_size", "learning_rate": "critic_lr"}
 LINESTYLES = {"dea": "-", "sac": "--", "redq": ":", "brax-sac": "-."}  # the rule is told by the line's style
 SHORT = {"ensemble_size": "N", "updates_per_step": "U", "batch_size": "batch", "parallel_envs": "envs",
          "total_steps": "steps", "normalize_obs": "obs norm", "critic_layer_norm": "LN",
@@ -238,23 +243,36 @@ def final_on_our_episodes(run: dict, finals: np.ndarray) -> np.ndarray:
     return values[-1] if len(values) else np.full(finals.shape, np.nan)
 
 
-def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
+def groups_of(runs: list[dict]) -> dict[tuple[str, str], list[dict]]:
+    """The runs by (env, label): one table row each."""
     if any("label" not in run for run in runs):
         label_variants(runs)
     groups = defaultdict(list)
     for run in runs:
         groups[(run["cfg"]["env"], run["label"])].append(run)
+    return dict(sorted(groups.items()))
+
+
+def samples(members: list[dict]) -> dict[str, np.ndarray]:
+    """A row's per-seed samples: the final return, the AULC, and the final return on our
+    evaluation's episodes (``final_on_our_episodes``)."""
+    finals, aulcs, on_ours = [], [], []
+    for run in members:
+        steps, values = series(run, "eval/return")
+        if len(steps) == 0:
+            continue
+        finals.extend(values[-1])
+        aulcs.extend(aulc(steps, values))
+        on_ours.extend(final_on_our_episodes(run, values[-1]))
+    return {"final": np.asarray(finals), "aulc": np.asarray(aulcs), "on_ours": np.asarray(on_ours)}
+
+
+def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
+    groups = groups_of(runs)
     table = []
-    for (env, algo), members in sorted(groups.items()):
-        finals, aulcs, on_ours = [], [], []
-        for run in members:
-            steps, values = series(run, "eval/return")
-            if len(steps) == 0:
-                continue
-            finals.extend(values[-1])
-            aulcs.extend(aulc(steps, values))
-            on_ours.extend(final_on_our_episodes(run, values[-1]))
-        finals, aulcs, on_ours = np.asarray(finals), np.asarray(aulcs), np.asarray(on_ours)
+    for (env, algo), members in groups.items():
+        x = samples(members)
+        finals, aulcs, on_ours = x["final"], x["aulc"], x["on_ours"]
         lo, hi = bootstrap_ci(finals)
         table.append({"env": env, "algo": algo, "seeds": int(np.isfinite(finals).sum()),
                       "final": float(np.nanmean(finals)) if finals.size else float("nan"),
@@ -270,6 +288,86 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
         row["s_to_peer_final"] = (float(np.median([time_to_reach(r, target) for r in members]))
                                   if target is not None else float("nan"))
     return table
+
+
+def welch(ours: np.ndarray, theirs: np.ndarray, level: float = 0.90) -> dict:
+    """The difference of two seed samples' means (ours − theirs) with Welch's standard error,
+    a two-sided ``level`` interval and p-value on the Welch–Satterthwaite degrees of freedom:
+    seeds are few and the two sides' spreads differ, so neither a normal law nor a pooled
+    variance is assumed. NaN where a side has fewer than two seeds."""
+    from scipy import stats
+
+    a, b = ours[np.isfinite(ours)], theirs[np.isfinite(theirs)]
+    nan = {"diff": float("nan"), "relative": float("nan"), "se": float("nan"),
+           "lo": float("nan"), "hi": float("nan"), "p": float("nan")}
+    if a.size < 2 or b.size < 2:
+        return nan
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    diff, se = float(a.mean() - b.mean()), float(np.sqrt(va + vb))
+    if se == 0:
+        return nan | {"diff": diff, "relative": diff / abs(b.mean()), "se": 0.0}
+    df = (va + vb) ** 2 / (va ** 2 / (a.size - 1) + vb ** 2 / (b.size - 1))
+    half = float(stats.t.ppf(0.5 + level / 2, df)) * se
+    return {"diff": diff, "relative": diff / abs(float(b.mean())), "se": se, "lo": diff - half,
+            "hi": diff + half, "p": float(2 * stats.t.sf(abs(diff) / se, df))}
+
+
+def matching_peer(members: list[dict], peer_rows: dict[str, list[dict]]) -> str | None:
+    """The label of the peer's row a row of ours compares with: the only one on the task, or,
+    where the peer ran several (told apart by ``PEER_VARIANT_KEYS``), the one whose
+    set-apart settings all equal ours (``PEER_AS_OURS``); None where none or several do."""
+    if len(peer_rows) == 1:
+        return next(iter(peer_rows))
+    cfg = members[0]["cfg"]
+    runs = [run for rows in peer_rows.values() for run in rows]
+    differ = [k for k in PEER_VARIANT_KEYS if len({str(r["cfg"].get(k)) for r in runs}) > 1]
+    ours = {k: cfg.get(PEER_AS_OURS[k], DEFAULTS.get(PEER_AS_OURS[k])) for k in differ}
+    same = [label for label, rows in peer_rows.items()
+            if all(str(rows[0]["cfg"].get(k)) == str(ours[k]) for k in differ)]
+    return same[0] if len(same) == 1 else None
+
+
+def peer_gaps(runs: list[dict]) -> list[dict]:
+    """Each row of ours against the peer's on its task (``matching_peer``): the final return's
+    and the AULC's differences (``welch``). The finals compare on the same episodes (the
+    peer's scored on ours) where every one of the peer's seeds logged them, else each side on
+    its own; the AULC on each side's own (the peer's own evaluations are its curve)."""
+    groups = groups_of(runs)
+    rows = []
+    for (env, label), members in groups.items():
+        if members[0]["cfg"]["algo"] in PEERS:
+            continue
+        peer_rows = {lab: m for (e, lab), m in groups.items() if e == env and m[0]["cfg"]["algo"] in PEERS}
+        peer = matching_peer(members, peer_rows) if peer_rows else None
+        if peer is None:
+            continue
+        ours, theirs = samples(members), samples(peer_rows[peer])
+        same = theirs["on_ours"].size > 0 and bool(np.isfinite(theirs["on_ours"]).all())
+        final = welch(ours["final"], theirs["on_ours"] if same else theirs["final"])
+        rows.append({"env": env, "algo": label, "peer": peer, "seeds": int(np.isfinite(ours["final"]).sum()),
+                     "peer_seeds": int(np.isfinite(theirs["final"]).sum()),
+                     "episodes": "the same" if same else "each side's own",
+                     **{f"final_{k}": v for k, v in final.items()},
+                     "aulc_relative": welch(ours["aulc"], theirs["aulc"])["relative"]})
+    return rows
+
+
+def percent(x: float) -> str:
+    return "—" if not np.isfinite(x) else f"{100 * x:+.1f}%"
+
+
+def gaps_markdown(gaps: list[dict]) -> str:
+    lines = ["| env | algo | against | seeds, ours / the peer's | episodes | final, ours − the peer's [90% CI] "
+             "| relative | SE | p (Welch) | AULC relative |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for g in gaps:
+        interval = "" if not np.isfinite(g["final_lo"]) else f" [{g['final_lo']:+,.0f}, {g['final_hi']:+,.0f}]"
+        diff = "—" if not np.isfinite(g["final_diff"]) else f"{g['final_diff']:+,.0f}"
+        p = "—" if not np.isfinite(g["final_p"]) else f"{g['final_p']:.2f}"
+        lines.append(f"| {g['env']} | {g['algo']} | {g['peer']} | {g['seeds']} / {g['peer_seeds']} | "
+                     f"{g['episodes']} | {diff}{interval} | {percent(g['final_relative'])} | "
+                     f"{number(g['final_se'])} | {p} | {percent(g['aulc_relative'])} |")
+    return "\n".join(lines)
 
 
 def average_ranks(table: list[dict]) -> dict:
@@ -611,6 +709,9 @@ def main(argv=None) -> int:
     table = summarise(runs)
     ranks = average_ranks(table)
     text = markdown(table, ranks)
+    gaps = peer_gaps(runs)
+    if gaps:
+        text += "\n\nAgainst the peer, seed means:\n\n" + gaps_markdown(gaps)
     if args.until is not None:
         text = f"Every run read up to {args.until:,} env steps (`--until`).\n\n" + text
     (args.out / "summary.md").write_text(text + "\n")

@@ -319,6 +319,56 @@ def test_the_peer_is_also_shown_on_our_episodes_with_each_final_s_standard_error
     assert "| 10 | 30 |" in text and "| — | — |" in text  # the hopper peer: one seed, no log of ours
 
 
+def test_welch_s_gap_matches_a_hand_computed_one_and_scipy_s_test(report):
+    """ours [1, 2, 3] against [2, 4, 6, 8]: the difference −3, variances of the means 1/3 and
+    5/3, so the standard error √2 and Welch–Satterthwaite's df 4 / (1/18 + 25/27) ≈ 4.075."""
+    from scipy import stats
+
+    gap = report.welch(np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 6.0, 8.0, np.nan]))
+    assert gap["diff"] == -3.0 and gap["relative"] == pytest.approx(-0.6)
+    assert gap["se"] == pytest.approx(np.sqrt(2.0))
+    df = 4 / (1 / 18 + 25 / 27)
+    half = stats.t.ppf(0.95, df) * np.sqrt(2.0)
+    assert (gap["lo"], gap["hi"]) == pytest.approx((-3.0 - half, -3.0 + half))
+    assert gap["p"] == pytest.approx(stats.ttest_ind([1, 2, 3], [2, 4, 6, 8], equal_var=False).pvalue)
+    assert np.isnan(report.welch(np.array([1.0]), np.array([2.0, 3.0]))["p"])  # one seed: no spread
+
+
+def test_the_gap_to_the_peer_reads_our_episodes_only_where_every_peer_seed_logged_them(report, tmp_path):
+    write_run(tmp_path / "sac", {"env": "ant", "algo": "sac", "seeds": 2}, [
+        {"env_steps": 100, "time/elapsed": 1.0, "eval/return": [10.0, 30.0]},
+        {"env_steps": 200, "time/elapsed": 2.0, "eval/return": [30.0, 50.0]}])
+    for name, seed, own, ours in (("peer0", 0, 50.0, 40.0), ("peer1", 1, 70.0, 20.0)):
+        write_run(tmp_path / name, {"env": "ant", "algo": "brax-sac", "seeds": 1, "seed": seed}, [
+            {"env_steps": 100, "time/elapsed": 1.0, "eval/return": own - 20},
+            {"env_steps": 200, "time/elapsed": 2.0, "eval/return": own, "eval/return_our_episodes": ours}])
+    runs = [report.read_run(tmp_path / d) for d in ("sac", "peer0", "peer1")]
+    (gap,) = report.peer_gaps(runs)
+    assert gap["episodes"] == "the same" and (gap["seeds"], gap["peer_seeds"]) == (2, 2)
+    assert gap["final_diff"] == 40.0 - 30.0  # ours 40 against the peer's 30 on our episodes
+    assert gap["aulc_relative"] == pytest.approx((30.0 - 50.0) / 50.0)  # 30 against (40 + 60) / 2
+    write_run(tmp_path / "peer2", {"env": "ant", "algo": "brax-sac", "seeds": 1, "seed": 2}, [
+        {"env_steps": 200, "time/elapsed": 2.0, "eval/return": 90.0}])  # logged before our episodes were
+    (gap,) = report.peer_gaps(runs + [report.read_run(tmp_path / "peer2")])
+    assert gap["episodes"] == "each side's own" and gap["final_diff"] == 40.0 - 70.0
+    text = report.gaps_markdown([gap])
+    assert "| ant | sac | brax-sac | 2 / 3 | each side's own | -30 [" in text and "| -42.9% |" in text
+
+
+def test_where_the_peer_ran_several_cells_a_row_compares_with_the_one_at_its_settings(report, tmp_path):
+    for name, updates, finals in (("peer_u8", 8, (90.0, 110.0)), ("peer_u16", 16, (190.0, 210.0))):
+        for seed, final in enumerate(finals):
+            write_run(tmp_path / f"{name}_{seed}", {"env": "cheetah-run", "algo": "brax-sac", "seeds": 1, "seed": seed,
+                                                    "grad_updates_per_step": updates, "max_replay_size": 1000000}, [
+                {"env_steps": 100, "time/elapsed": 1.0, "eval/return": final}])
+    for name, updates, finals in (("u8", 8, [90.0, 110.0]), ("u16", 16, [210.0, 230.0]), ("u4", 4, [1.0, 2.0])):
+        write_run(tmp_path / name, {"env": "cheetah-run", "algo": "sac", "seeds": 2, "updates_per_step": updates}, [
+            {"env_steps": 100, "time/elapsed": 1.0, "eval/return": finals}])
+    gaps = report.peer_gaps([report.read_run(p) for p in sorted(tmp_path.iterdir())])
+    assert {(g["algo"], g["peer"], g["final_diff"]) for g in gaps} == {
+        ("sac (U=8)", "brax-sac (U=8)", 0.0), ("sac (U=16)", "brax-sac (U=16)", 20.0)}  # U = 4: no peer cell
+
+
 def test_training_signals_are_compared_over_the_peers_own_windows(report, tmp_path):
     """Ours log every 100 steps, the peer every 300: ours' means integrated over the peer's
     windows (hand-computed), each row read as constant over its own steps."""
