@@ -719,6 +719,11 @@ def main(argv=None) -> int:
         writer = csv.DictWriter(f, fieldnames=list(table[0]) if table else ["env"])
         writer.writeheader()
         writer.writerows(table)
+    if gaps:
+        with open(args.out / "gaps.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(gaps[0]))
+            writer.writeheader()
+            writer.writerows(gaps)
     plots = plot(runs, args.out) + (plot_metrics(runs, args.metrics, args.out) if args.metrics else [])
     if args.signals:
         signals = signals_table(runs, args.signals)

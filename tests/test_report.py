@@ -353,6 +353,11 @@ def test_the_gap_to_the_peer_reads_our_episodes_only_where_every_peer_seed_logge
     assert gap["episodes"] == "each side's own" and gap["final_diff"] == 40.0 - 70.0
     text = report.gaps_markdown([gap])
     assert "| ant | sac | brax-sac | 2 / 3 | each side's own | -30 [" in text and "| -42.9% |" in text
+    out = tmp_path / "report"
+    assert report.main([str(tmp_path / d) for d in ("sac", "peer0", "peer1", "peer2")] + ["--out", str(out)]) == 0
+    assert "Against the peer" in (out / "summary.md").read_text() and text.splitlines()[-1] in (out / "summary.md").read_text()
+    (row,) = csv_rows(out / "gaps.csv")
+    assert (row["algo"], row["peer"], float(row["final_diff"])) == ("sac", "brax-sac", -30.0)
 
 
 def test_where_the_peer_ran_several_cells_a_row_compares_with_the_one_at_its_settings(report, tmp_path):
