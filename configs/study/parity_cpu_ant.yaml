@@ -48,3 +48,10 @@ cells:
      eval_episodes: 100, extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=14]}
   - {task: ant, algo: brax-sac, name: brax-sac-seeds-14-16, seed: 14, seeds: 3, steps: 3000000, cost_s: 2300,
      eval_episodes: 100}
+  # Three more a side (17, 18 and 19) on 100 episodes: with the GPU's five a side (seeds 5-9 of
+  # configs/study/massive.yaml), eight a side on 100 episodes end ours 1,945 against the peer's
+  # 1,843 on the same episodes; eleven a side say whether ours stay ahead.
+  - {task: ant, algo: sac, name: sac-brax-profile-seeds-17-19, regime: massive, seeds: 3, steps: 3000000, cost_s: 1950,
+     eval_episodes: 100, extra: [ensemble_size=2, profile=brax, alpha_lr=0.0003, seed=17]}
+  - {task: ant, algo: brax-sac, name: brax-sac-seeds-17-19, seed: 17, seeds: 3, steps: 3000000, cost_s: 2300,
+     eval_episodes: 100}

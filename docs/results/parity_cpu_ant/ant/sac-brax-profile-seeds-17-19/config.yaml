@@ -1,0 +1,73 @@
+env: ant
+backend: mjx
+algo: sac
+regime: massive
+profile: brax
+parallel_envs: 1024
+seeds: 3
+seed: 17
+total_steps: 3000000
+warmup_steps: 8192
+updates_per_step: 8
+batch_size: 512
+update_unroll: 1
+buffer_size: 1000000
+replay: uniform
+ensemble_size: 2
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: true
+critic_members: auto
+matmul_dtype: float32
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: pre_update
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: true
+reward_scale: 1.0
+target_entropy_scale: 0.5
+alpha_loss: alpha
+alpha_sample: own
+layer_norm_at: post_activation
+actor_critics: pre_update
+critic_loss: half_mean
+policy_std: softplus
+kernel_init: lecun_uniform
+autoreset: first_state
+truncation: mask
+warmup_actions: policy
+episode_length: 0
+action_repeat: 0
+env_workers: 0
+eval_workers: 0
+eval_every: 500000
+eval_episodes: 100
+log_every: 250000
+out_dir: docs/results/parity_cpu_ant/ant/sac-brax-profile-seeds-17-19
+progress: true
+compile_cache: 'on'
+checkpoint_every: 0
+keep: 1
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 4.0
+  vector_steps: 2930
+  total_updates: 23376
+  platform: cpu
+  critic_members: loop
+  devices: 1
+  device_strategy: seeds
+  device_kind: cpu
