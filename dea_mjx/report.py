@@ -304,12 +304,13 @@ def welch(ours: np.ndarray, theirs: np.ndarray, level: float = 0.90) -> dict:
         return nan
     va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
     diff, se = float(a.mean() - b.mean()), float(np.sqrt(va + vb))
+    relative = diff / abs(float(b.mean())) if b.mean() != 0 else float("nan")
     if se == 0:
-        return nan | {"diff": diff, "relative": diff / abs(b.mean()), "se": 0.0}
+        return nan | {"diff": diff, "relative": relative, "se": 0.0}
     df = (va + vb) ** 2 / (va ** 2 / (a.size - 1) + vb ** 2 / (b.size - 1))
     half = float(stats.t.ppf(0.5 + level / 2, df)) * se
-    return {"diff": diff, "relative": diff / abs(float(b.mean())), "se": se, "lo": diff - half,
-            "hi": diff + half, "p": float(2 * stats.t.sf(abs(diff) / se, df))}
+    return {"diff": diff, "relative": relative, "se": se, "lo": diff - half, "hi": diff + half,
+            "p": float(2 * stats.t.sf(abs(diff) / se, df))}
 
 
 def matching_peer(members: list[dict], peer_rows: dict[str, list[dict]]) -> str | None:
