@@ -298,8 +298,7 @@ def welch(ours: np.ndarray, theirs: np.ndarray, level: float = 0.90) -> dict:
     from scipy import stats
 
     a, b = ours[np.isfinite(ours)], theirs[np.isfinite(theirs)]
-    nan = {"diff": float("nan"), "relative": float("nan"), "se": float("nan"),
-           "lo": float("nan"), "hi": float("nan"), "p": float("nan")}
+    nan = dict.fromkeys(("diff", "relative", "se", "lo", "hi", "p"), float("nan"))
     if a.size < 2 or b.size < 2:
         return nan
     va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
