@@ -89,6 +89,36 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
     assert "pre_update_over_updated" in rows[1] and "pre_update_over_updated" not in rows[0]
 
 
+def test_the_flags_mode_runs_each_flag_set_in_a_process_of_its_own_beside_two_defaults(monkeypatch):
+    """``--modes flags``: our pair rows in a fresh process per XLA flag set (XLA reads its flags
+    once), the default before the first set and again after it; each row's ``over_default`` is
+    over the default runs' mean, and a set the process rejects is a row of its own."""
+    rates = {"": [100.0, 300.0], "--a": [400.0], "--b": []}
+    seen = []
+
+    def fake_run(command, env, capture_output, text):
+        flags = env["XLA_FLAGS"]
+        seen.append((flags, command[command.index("--modes") + 1], [c for c in command if c.startswith("--set")]))
+        if not rates[flags] and flags:
+            return benchmark.argparse.Namespace(returncode=1, stderr="Unknown flag in XLA_FLAGS: --b")
+        out = command[command.index("--out") + 1]
+        row = {"kind": "dea", "env": "ant", "parallel_envs": 8, "env_steps_per_s": rates[flags].pop(0)}
+        benchmark.Path(out).write_text(json.dumps({"results": [row]}))
+        return benchmark.argparse.Namespace(returncode=0, stderr="")
+
+    monkeypatch.setattr("subprocess.run", fake_run)
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    rows = []
+    args = benchmark.argparse.Namespace(set=["seeds=2"], xla_flags=["--a", "--b"])
+    sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs="ant", parallel="8"))
+    benchmark.mode_flags(args, sizes, lambda *emitted: rows.extend(emitted))
+    assert seen == [(flags, "ours", ["--set=seeds=2"]) for flags in ("", "--a", "", "--b")]
+    default, a, again, b, summary = rows
+    assert (default["over_default"], a["over_default"], again["over_default"]) == (0.5, 2.0, 1.5)
+    assert b["kind"] == "flags" and "Unknown flag" in b["error"] and "over_default" not in b
+    assert [r["xla_flags"] for r in summary["rows"]] == ["", "--a", "", "--b"]
+
+
 def test_launch_counts_read_the_entry_and_the_largest_loop_body_from_hlo_text():
     """A hand-written module: fusion bodies and reduction operators are not launches; the loop
     body's fusions and GEMM custom call are; get-tuple-element and friends are not."""

@@ -16,6 +16,7 @@ import argparse
 import json
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -84,15 +85,72 @@ def mode_pair(args, s: Sizes, emit) -> None:
         for n in s.parallel:
             steps_brax = 8 * n + s.prefill if s.quick else 1_000_000
             before = bench_brax_sac(name, n, 8, 512, steps_brax, s.prefill, like_ours=True)
-            ours = [bench_massive(name, n, max(s.iters // 4, 2), s.repeats, (
-                "regime=massive", f"algo={algo}", f"ensemble_size={ensemble}", f"buffer_size={s.buffer}",
-                *args.set)) for algo, ensemble in (("sac", 2), ("dea", 10))]
+            ours = ours_rows(name, n, s, args.set)
             after = bench_brax_sac(name, n, 8, 512, steps_brax, s.prefill, like_ours=True)
             brax = bracketed(before, after)
             for row in ours:
                 row["over_brax"] = row["env_steps_per_s"] / brax["env_steps_per_s"]
             for row in (*ours, brax):
                 emit(row)
+
+
+def ours_rows(name: str, n: int, s: Sizes, sets: list[str]) -> list[dict]:
+    """The pair's rows of ours: the massive preset's chunk, SAC rule at N = 2 and DEA at N = 10."""
+    return [bench_massive(name, n, max(s.iters // 4, 2), s.repeats, (
+        "regime=massive", f"algo={algo}", f"ensemble_size={ensemble}", f"buffer_size={s.buffer}", *sets))
+        for algo, ensemble in (("sac", 2), ("dea", 10))]
+
+
+def mode_ours(args, s: Sizes, emit) -> None:
+    """The pair's rows of ours alone (SAC rule N = 2, DEA N = 10, the massive preset), no peer."""
+    for name in s.envs:
+        for n in s.parallel:
+            emit(*ours_rows(name, n, s, args.set))
+
+
+# XLA options worth timing on a GPU (``--modes flags``): cuBLAS for every matmul instead of
+# XLA's own Triton GEMM fusions, cuBLASLt for them, and a wider search of Triton's tilings.
+FLAG_SETS = ("--xla_gpu_enable_triton_gemm=false", "--xla_gpu_enable_cublaslt=true",
+             "--xla_gpu_exhaustive_tiling_search=true")
+
+
+def mode_flags(args, s: Sizes, emit) -> None:
+    """Our pair rows (``ours``) under each ``--xla-flags`` set, each in a fresh process (XLA
+    reads its flags once), the default first and again after the second set, so that drift
+    between processes shows; every row's ``over_default`` is its rate over the default runs' mean."""
+    import os
+    import subprocess
+
+    flag_sets = args.xla_flags or list(FLAG_SETS)
+    order = ["", *flag_sets[:1], "", *flag_sets[1:]]
+    base = [sys.executable, "-m", "dea_mjx.bench", "--modes", "ours", *(["--quick"] if s.quick else []),
+            "--envs", ",".join(s.envs), "--parallel", ",".join(map(str, s.parallel)),
+            *(f"--set={item}" for item in args.set)]
+    rows = []
+    for run, flags in enumerate(order):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "rows.json"
+            env = dict(os.environ, XLA_FLAGS=" ".join(filter(None, (os.environ.get("XLA_FLAGS", ""), flags))))
+            start = time.perf_counter()
+            done = subprocess.run([*base, "--out", str(out)], env=env, capture_output=True, text=True)
+            if done.returncode != 0 or not out.is_file():
+                row = {"kind": "flags", "xla_flags": flags, "run": run, "error": done.stderr.strip()[-600:]}
+                rows.append(row)
+                emit(row)
+                continue
+            for row in json.loads(out.read_text())["results"]:
+                row |= {"xla_flags": flags, "run": run, "process_s": time.perf_counter() - start}
+                rows.append(row)
+                emit(row)
+    for row in rows:
+        default = [r["env_steps_per_s"] for r in rows if not r["xla_flags"] and "error" not in r
+                   and (r["kind"], r["env"], r["parallel_envs"]) == (row.get("kind"), row.get("env"),
+                                                                     row.get("parallel_envs"))]
+        if default and "error" not in row:
+            row["over_default"] = row["env_steps_per_s"] / statistics.mean(default)
+    emit({"kind": "flags_summary", "rows": [  # the rows above, now with their ratios
+        {k: r[k] for k in ("xla_flags", "run", "kind", "env", "parallel_envs", "env_steps_per_s",
+                           "compile_s", "over_default", "error") if k in r} for r in rows]})
 
 
 def bracketed(before: dict, after: dict) -> dict:
@@ -271,6 +329,7 @@ MODES: dict[str, Callable] = {
     "compile": mode_compile, "replay": mode_replay, "sbx": mode_sbx, "members": mode_members,
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
     "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa, "batched": mode_batched,
+    "ours": mode_ours, "flags": mode_flags,
 }
 
 
@@ -292,6 +351,8 @@ def main(argv=None) -> int:
                         "kappa and batched rows (repeatable)")
     parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
                         "(env_workers and eval_workers; 0 = the envs in the run's own process)")
+    parser.add_argument("--xla-flags", action="append", metavar="FLAGS",
+                        help="an XLA flag set the flags rows time (repeatable; default: " + "; ".join(FLAG_SETS) + ")")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--hlo", type=Path, help="a folder for the launches rows' optimised programs (HLO text, gzipped)")
     parser.add_argument("--markdown", action="store_true")

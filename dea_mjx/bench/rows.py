@@ -311,7 +311,7 @@ def gflop(row: dict) -> str:
 
 def markdown(results: list[dict]) -> str:
     counted = [r for r in results if r["kind"] == "launches"]
-    results = [r for r in results if r["kind"] != "launches"]
+    results = [r for r in results if r["kind"] not in ("launches", "flags", "flags_summary")]
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
              "| updates/s total | compile s | peak MiB |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
