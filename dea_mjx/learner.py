@@ -149,6 +149,13 @@ def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
     return actor, critic
 
 
+def adam(cfg, step_size: float) -> optax.GradientTransformation:
+    """Adam for one network's parameters, on their raveled vector (``adam_layout=flat``: a few
+    fused passes instead of several per leaf, at the cost of concatenating the gradients each
+    step) or leaf by leaf (``leaves``). The arithmetic is elementwise either way: the same steps."""
+    return optax.flatten(optax.adam(step_size)) if cfg.adam_layout == "flat" else optax.adam(step_size)
+
+
 def entropy_target(cfg, action_size: int) -> float:
     """H_target: ``target_entropy``, or −``target_entropy_scale`` · |A| when it is null."""
     return -cfg.target_entropy_scale * float(action_size) if cfg.target_entropy is None else cfg.target_entropy
@@ -163,8 +170,7 @@ def make_learner(cfg, obs_size: int, action_size: int, axis_name: str | None = N
     actor, critic = networks(cfg, action_size)
     parts = Parts(
         cfg=cfg, actor=actor, critic=critic, rule=RULES[cfg.algo],
-        tx={"actor": optax.flatten(optax.adam(cfg.actor_lr)), "critic": optax.flatten(optax.adam(cfg.critic_lr)),
-            "alpha": optax.adam(cfg.alpha_lr)},
+        tx={"actor": adam(cfg, cfg.actor_lr), "critic": adam(cfg, cfg.critic_lr), "alpha": optax.adam(cfg.alpha_lr)},
         entropy_target=entropy_target(cfg, action_size),
         all_mean=(lambda tree: tree) if axis_name is None else (lambda tree: jax.lax.pmean(tree, axis_name)))
 

@@ -184,6 +184,29 @@ def test_each_critic_form_computes_what_the_vmapped_one_does(form, layer_norm, b
         np.testing.assert_allclose(a, b, atol=1e-6)
 
 
+def test_adam_leaf_by_leaf_steps_as_on_the_raveled_vector(batch):
+    """``adam_layout`` changes where Adam's moments live (one vector per network, or one per
+    leaf), not the arithmetic: element by element the same steps, so three updates end at the
+    same parameters (to float32 rounding: XLA may fuse the two programs' arithmetic differently)."""
+    runs = {}
+    for layout in ("flat", "leaves"):
+        learner = make_learner(Config(ensemble_size=3, hidden_sizes=(32, 32), adam_layout=layout), 5, 2)
+        state = learner.init(jax.random.PRNGKey(0))
+        update = jax.jit(learner.update)
+        for i in range(3):
+            state, metrics = update(state, batch, jax.random.PRNGKey(i))
+        runs[layout] = state, metrics
+    (flat, m_flat), (leaves, m_leaves) = runs["flat"], runs["leaves"]
+    assert jax.tree.structure(flat.critic_params) == jax.tree.structure(leaves.critic_params)
+    (moment,) = {leaf.ndim for leaf in jax.tree.leaves(flat.critic_opt) if leaf.ndim}  # raveled: vectors only
+    assert moment == 1 and max(leaf.ndim for leaf in jax.tree.leaves(leaves.critic_opt)) == 3  # [N, in, out]
+    for group in ("actor_params", "critic_params", "target_params"):
+        for a, b in zip(jax.tree.leaves(getattr(flat, group)), jax.tree.leaves(getattr(leaves, group))):
+            np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7, err_msg=group)
+    for name in ("critic/loss", "actor/loss", "kappa/bar", "alpha/value"):
+        np.testing.assert_allclose(m_flat[name], m_leaves[name], rtol=1e-6, err_msg=name)
+
+
 def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu_and_batches_on_an_accelerator(monkeypatch):
     for backend, with_norm, without in (("cpu", "loop", "vmap"), ("gpu", "batched", "batched")):
         monkeypatch.setattr(jax, "default_backend", lambda: backend)

@@ -259,6 +259,14 @@ def mode_batched(args, s: Sizes, emit) -> None:
     side_by_side(args, s, emit, "critic_members", forms, forms, "batched_over_vmap")
 
 
+def mode_adam(args, s: Sizes, emit) -> None:
+    """``adam_layout=flat`` beside ``leaves``, interleaved: Adam on each network's raveled
+    parameters (a concatenation of the gradients every step) or leaf by leaf; the faithful
+    N = 10, UTD 20 update at 1 and 10 seeds, and with ``--envs`` the massive preset's DEA chunk."""
+    layouts = FACTS["adam_layout"]["choices"]  # ("flat", "leaves")
+    side_by_side(args, s, emit, "adam_layout", layouts, layouts, "leaves_over_flat")
+
+
 def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
     """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
     update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
@@ -329,7 +337,7 @@ MODES: dict[str, Callable] = {
     "compile": mode_compile, "replay": mode_replay, "sbx": mode_sbx, "members": mode_members,
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
     "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa, "batched": mode_batched,
-    "ours": mode_ours, "flags": mode_flags,
+    "adam": mode_adam, "ours": mode_ours, "flags": mode_flags,
 }
 
 
@@ -347,8 +355,8 @@ def main(argv=None) -> int:
                             f"{name} ({fn.__doc__.strip().splitlines()[0].rstrip('.,:')})" for name, fn in MODES.items()))
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset and loop rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a config setting for our preset, pair, compile, loop, launches, dtype, unroll, "
-                        "kappa and batched rows (repeatable)")
+                        help="a config setting for our preset, pair, ours, flags, compile, loop, launches, dtype, "
+                        "unroll, kappa, batched and adam rows (repeatable)")
     parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
                         "(env_workers and eval_workers; 0 = the envs in the run's own process)")
     parser.add_argument("--xla-flags", action="append", metavar="FLAGS",
