@@ -267,7 +267,7 @@ def samples(members: list[dict]) -> dict[str, np.ndarray]:
     return {"final": np.asarray(finals), "aulc": np.asarray(aulcs), "on_ours": np.asarray(on_ours)}
 
 
-def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
+def summarise(runs: list[dict]) -> list[dict]:
     groups = groups_of(runs)
     table = []
     for (env, algo), members in groups.items():
@@ -282,8 +282,10 @@ def summarise(runs: list[dict], peer: str = "brax-sac") -> list[dict]:
                       "aulc": float(np.nanmean(aulcs)) if aulcs.size else float("nan"),
                       "card": ", ".join(sorted({card for r in members for card in r.get("card", ())})) or "—",
                       "wall_s": cell_wall(members)})
-    for row in table:  # wall-clock to the peer's final return, where the peer ran on that task
-        target = next((r["final"] for r in table if r["env"] == row["env"] and r["algo"] == peer), None)
+    finals = {(r["env"], r["algo"]): r["final"] for r in table}
+    for row in table:  # wall-clock to the peer's final return, where the peer ran at these settings
+        peer = peer_label(groups, row["env"], row["algo"])
+        target = finals[(row["env"], peer)] if peer is not None else None
         members = groups[(row["env"], row["algo"])]
         row["s_to_peer_final"] = (float(np.median([time_to_reach(r, target) for r in members]))
                                   if target is not None else float("nan"))
@@ -327,6 +329,16 @@ def matching_peer(members: list[dict], peer_rows: dict[str, list[dict]]) -> str 
     return same[0] if len(same) == 1 else None
 
 
+def peer_label(groups: dict[tuple[str, str], list[dict]], env: str, label: str) -> str | None:
+    """The label of the peer's row that row ``(env, label)`` of ``groups_of`` compares with: its
+    own where it is the peer's, else the one ``matching_peer`` picks; None where there is none."""
+    members = groups[(env, label)]
+    if members[0]["cfg"]["algo"] in PEERS:
+        return label
+    peer_rows = {lab: m for (e, lab), m in groups.items() if e == env and m[0]["cfg"]["algo"] in PEERS}
+    return matching_peer(members, peer_rows) if peer_rows else None
+
+
 def peer_gaps(runs: list[dict]) -> list[dict]:
     """Each row of ours against the peer's on its task (``matching_peer``): the final return's
     and the AULC's differences (``welch``). The finals compare on the same episodes (the
@@ -335,13 +347,10 @@ def peer_gaps(runs: list[dict]) -> list[dict]:
     groups = groups_of(runs)
     rows = []
     for (env, label), members in groups.items():
-        if members[0]["cfg"]["algo"] in PEERS:
+        peer = peer_label(groups, env, label)
+        if peer in (None, label):  # no peer at these settings, or the peer's own row
             continue
-        peer_rows = {lab: m for (e, lab), m in groups.items() if e == env and m[0]["cfg"]["algo"] in PEERS}
-        peer = matching_peer(members, peer_rows) if peer_rows else None
-        if peer is None:
-            continue
-        ours, theirs = samples(members), samples(peer_rows[peer])
+        ours, theirs = samples(members), samples(groups[(env, peer)])
         same = theirs["on_ours"].size > 0 and bool(np.isfinite(theirs["on_ours"]).all())
         final = welch(ours["final"], theirs["on_ours"] if same else theirs["final"])
         rows.append({"env": env, "algo": label, "peer": peer, "seeds": int(np.isfinite(ours["final"]).sum()),
@@ -618,36 +627,38 @@ def window_means(run: dict, key: str, windows: list[tuple[float, float]]) -> np.
     return out
 
 
-def signals_table(runs: list[dict], keys: list[str], peer: str = "brax-sac") -> str:
-    """Each label's training metrics against the peer's on the same steps: the peer's log windows
-    (each of its rows a mean since the row before), the other label's means integrated over
-    them; per window and metric the seed means ± their standard errors, the difference in % of
-    the peer's and in standard errors of the difference (z). Brax logs at its evaluations, we
-    log more often: this reads both over the same updates."""
+def signals_table(runs: list[dict], keys: list[str]) -> str:
+    """Each label's training metrics against the peer's row at its settings (``peer_label``) on
+    the same steps: the peer's log windows (each of its rows a mean since the row before), the
+    other label's means integrated over them; per window and metric the seed means ± their
+    standard errors, the difference in % of the peer's and in standard errors of the difference
+    (z). Brax logs at its evaluations, we log more often: this reads both over the same updates."""
     lines = ["| env | label | window, env steps | metric | ours ± SE (seeds) | peer ± SE (seeds) | difference | z |",
              "|---|---|---|---|---|---|---|---|"]
-    for env in sorted({r["cfg"]["env"] for r in runs}):
-        peers = [r for r in runs if r["cfg"]["env"] == env and r["label"] == peer]
+    groups = groups_of(runs)
+    for (env, label), mine in groups.items():
+        peer = peer_label(groups, env, label)
+        if peer in (None, label):
+            continue
+        peers = groups[(env, peer)]
         logging = [r for r in peers if any(k in row for row in r["rows"] for k in keys)]
         if not logging:
             continue
         every = logging[0]["rows"]
         windows = [(every[i - 1]["env_steps"], every[i]["env_steps"]) for i, r in enumerate(every)
                    if i > 0 and any(k in r for k in keys)]
-        for label in sorted({r["label"] for r in runs if r["cfg"]["env"] == env} - {peer}):
-            mine = [r for r in runs if r["cfg"]["env"] == env and r["label"] == label]
-            for key in keys:
-                ours = np.concatenate([window_means(r, key, windows) for r in mine], axis=1)
-                theirs = np.concatenate([window_means(r, key, windows) for r in peers], axis=1)
-                for (a, b), o, t in zip(windows, ours, theirs):
-                    o, t = o[np.isfinite(o)], t[np.isfinite(t)]
-                    if o.size < 2 or t.size < 2:
-                        continue
-                    se_o, se_t = standard_error(o), standard_error(t)
-                    gap = o.mean() - t.mean()
-                    lines.append(f"| {env} | {label} | {a:,.0f}-{b:,.0f} | {key} | {o.mean():.4g} ± {se_o:.2g} ({o.size}) | "
-                                 f"{t.mean():.4g} ± {se_t:.2g} ({t.size}) | {100 * gap / abs(t.mean()):+.1f}% | "
-                                 f"{gap / np.hypot(se_o, se_t):+.1f} |")
+        for key in keys:
+            ours = np.concatenate([window_means(r, key, windows) for r in mine], axis=1)
+            theirs = np.concatenate([window_means(r, key, windows) for r in peers], axis=1)
+            for (a, b), o, t in zip(windows, ours, theirs):
+                o, t = o[np.isfinite(o)], t[np.isfinite(t)]
+                if o.size < 2 or t.size < 2:
+                    continue
+                se_o, se_t = standard_error(o), standard_error(t)
+                gap = o.mean() - t.mean()
+                lines.append(f"| {env} | {label} | {a:,.0f}-{b:,.0f} | {key} | {o.mean():.4g} ± {se_o:.2g} ({o.size}) | "
+                             f"{t.mean():.4g} ± {se_t:.2g} ({t.size}) | {100 * gap / abs(t.mean()):+.1f}% | "
+                             f"{gap / np.hypot(se_o, se_t):+.1f} |")
     return "\n".join(lines)
 
 
@@ -673,7 +684,8 @@ def main(argv=None) -> int:
                         default=[], help="also draw these logged metrics over env steps, a panel each, "
                         "in <env>_metrics.png (for example alpha/value,actor/entropy)")
     parser.add_argument("--signals", metavar="KEY,...", type=lambda v: [k for k in v.split(",") if k],
-                        default=[], help="compare these training metrics with the peer's (brax-sac) over "
+                        default=[], help="compare these training metrics with the peer's (brax-sac, the cell at "
+                        "each row's settings) over "
                         "the peer's log windows, in signals.md (for example alpha/value,critic/loss)")
     args = parser.parse_args(argv)
     if args.until is not None and args.until <= 0:

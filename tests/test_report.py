@@ -369,9 +369,14 @@ def test_where_the_peer_ran_several_cells_a_row_compares_with_the_one_at_its_set
     for name, updates, finals in (("u8", 8, [90.0, 110.0]), ("u16", 16, [210.0, 230.0]), ("u4", 4, [1.0, 2.0])):
         write_run(tmp_path / name, {"env": "cheetah-run", "algo": "sac", "seeds": 2, "updates_per_step": updates}, [
             {"env_steps": 100, "time/elapsed": 1.0, "eval/return": finals}])
-    gaps = report.peer_gaps([report.read_run(p) for p in sorted(tmp_path.iterdir())])
+    runs = [report.read_run(p) for p in sorted(tmp_path.iterdir())]
+    gaps = report.peer_gaps(runs)
     assert {(g["algo"], g["peer"], g["final_diff"]) for g in gaps} == {
         ("sac (U=8)", "brax-sac (U=8)", 0.0), ("sac (U=16)", "brax-sac (U=16)", 20.0)}  # U = 4: no peer cell
+    # The time to the peer's final reads the same cell: U = 8 reaches its peer's 100 at 1 s (the
+    # U = 16 peer's 200 it never reaches).
+    reach = {r["algo"]: r["s_to_peer_final"] for r in report.summarise(runs)}
+    assert reach["sac (U=8)"] == reach["sac (U=16)"] == 1.0 and np.isnan(reach["sac (U=4)"])
 
 
 def test_training_signals_are_compared_over_the_peers_own_windows(report, tmp_path):
@@ -392,6 +397,7 @@ def test_training_signals_are_compared_over_the_peers_own_windows(report, tmp_pa
     means = report.window_means(runs[0], "alpha/value", [(0, 150), (150, 300), (250, 400)])
     np.testing.assert_allclose(means, [[4 / 3, 10 / 3], [14 / 3, 20 / 3], [6.0, 8.0]])  # 150-300: (50·2 + 100·6) / 150
     text = report.signals_table(runs, ["alpha/value"])
+    assert "| brax-sac |" not in text  # the peer's row is what the others compare with
     # 0-150: ours (4/3 + 10/3) / 2 = 2.333 ± 1, the peer 4 ± 1: -41.7%, z = -1.667 / √2 = -1.2
     assert "| ant | sac | 0-150 | alpha/value | 2.333 ± 1 (2) | 4 ± 1 (2) | -41.7% | -1.2 |" in text
     assert "| ant | sac | 150-300 | alpha/value | 5.667 ± 1 (2) | 6 ± 1 (2) | -5.6% | -0.2 |" in text
