@@ -108,10 +108,13 @@ def mode_ours(args, s: Sizes, emit) -> None:
             emit(*ours_rows(name, n, s, args.set))
 
 
-# XLA options worth timing on a GPU (``--modes flags``): cuBLAS for every matmul instead of
-# XLA's own Triton GEMM fusions, cuBLASLt for them, and a wider search of Triton's tilings.
-FLAG_SETS = ("--xla_gpu_enable_triton_gemm=false", "--xla_gpu_enable_cublaslt=true",
-             "--xla_gpu_exhaustive_tiling_search=true")
+# XLA options worth timing on a GPU (``--modes flags``; docs/benchmarks.md has those timed, among
+# them cuBLAS for every matmul, cuBLASLt and Triton's wider tiling search, none faster): the CUDA
+# graph's kernels ordered by their dependencies alone, so that independent ones may run at once
+# (an update's many small kernels leave most of the card idle), the older switch for the same,
+# and loops of known trip count unrolled inside the graph.
+FLAG_SETS = ("--xla_gpu_command_buffer_scheduling_mode=CONCURRENT", "--xla_gpu_graph_enable_concurrent_region=true",
+             "--xla_gpu_command_buffer_unroll_loops=true")
 
 
 def mode_flags(args, s: Sizes, emit) -> None:
