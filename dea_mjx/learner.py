@@ -77,23 +77,25 @@ def critic_loss(critic: EnsembleCritic, params, batch: Batch, y: jax.Array, redu
                 mask_truncated: bool = False):
     """Line 6: Σ_i mean_B (Q_i(s, a) − y)² (``reduction="sum"``) or ½ · mean over members and
     batch (``"half_mean"``), every member on the shared target; with ``mask_truncated`` a
-    time-limit row's errors are zero (Brax). Aux: Q [N, B]."""
+    time-limit row's errors are zero (Brax). Aux: Q [N, B] and each row's loss [B] (their
+    batch mean is the loss)."""
     q = critic.apply(params, batch.obs, batch.action)
     assert q.shape == (critic.ensemble_size, batch.obs.shape[0]), q.shape
     error = q - y[None]
     if mask_truncated and batch.truncated is not None:
         error = error * (1.0 - batch.truncated)[None]
     if reduction == "half_mean":
-        return 0.5 * jnp.mean(error ** 2), q
-    return jnp.sum(jnp.mean(error ** 2, axis=1)), q
+        return 0.5 * jnp.mean(error ** 2), (q, 0.5 * jnp.mean(error ** 2, axis=0))
+    return jnp.sum(jnp.mean(error ** 2, axis=1)), (q, jnp.sum(error ** 2, axis=0))
 
 
 def actor_loss(actor: Actor, critic: EnsembleCritic, reference: Callable, actor_params, critic_params,
                obs: jax.Array, alpha: jax.Array, key: jax.Array):
-    """Line 10, Eq. 5: −mean_B [Q̃(s, a_φ) − α log π(a_φ|s)]; aux: log π(a_φ|s) [B]."""
+    """Line 10, Eq. 5: −mean_B [Q̃(s, a_φ) − α log π(a_φ|s)]; aux: log π(a_φ|s) [B] and each
+    row's loss [B]."""
     action, log_prob = sample_action(actor, actor_params, obs, key)
     q_tilde = reference(critic.apply(critic_params, obs, action))
-    return jnp.mean(alpha * log_prob - q_tilde), log_prob
+    return jnp.mean(alpha * log_prob - q_tilde), (log_prob, alpha * log_prob - q_tilde)
 
 
 def alpha_loss(log_alpha: jax.Array, log_prob: jax.Array, entropy_target: float, form: str = "log_alpha"):
@@ -109,6 +111,7 @@ class Learner(NamedTuple):
     init: Any  # key -> LearnerState
     update: Any  # (LearnerState, Batch, key) -> (LearnerState, metrics)
     update_td: Any  # (LearnerState, Batch, key) -> (LearnerState, metrics, td [B])
+    update_rows: Any  # (LearnerState, Batch, key) -> (LearnerState, row metrics, td [B]): ``per_row``
     actor: Actor
     critic: EnsembleCritic
     parts: "Parts"  # what the steps close over (for tools that read one step's values)
@@ -177,14 +180,30 @@ def make_learner(cfg, obs_size: int, action_size: int, axis_name: str | None = N
     def init(key: jax.Array) -> LearnerState:
         return init_state(parts, obs_size, action_size, key)
 
-    def update_td(state: LearnerState, batch: Batch, key: jax.Array):
+    def update_rows(state: LearnerState, batch: Batch, key: jax.Array):
         return update_step(parts, state, batch, key)
 
-    def update(state: LearnerState, batch: Batch, key: jax.Array):
-        return update_step(parts, state, batch, key)[:2]
+    def update_td(state: LearnerState, batch: Batch, key: jax.Array):
+        state, metrics, td = update_step(parts, state, batch, key)
+        return state, batch_means(parts, metrics), td
 
-    return Learner(init=init, update=update, update_td=update_td, actor=parts.actor, critic=parts.critic,
-                   parts=parts)
+    def update(state: LearnerState, batch: Batch, key: jax.Array):
+        return update_td(state, batch, key)[:2]
+
+    return Learner(init=init, update=update, update_td=update_td, update_rows=update_rows, actor=parts.actor,
+                   critic=parts.critic, parts=parts)
+
+
+def batch_means(p: Parts, metrics: dict) -> dict:
+    """The metrics as the log shows them: a per-row metric (``[B]``) by its batch mean, a
+    scalar as it is, each averaged over the data-parallel devices.
+
+    ``update_step`` leaves a metric that is a batch mean (a loss, a mean Q, a disagreement) per
+    row, so that a caller summing many updates (the chunk, ``dea_mjx/train.py``) adds rows and
+    takes one mean at the end: on a GPU each per-update mean would be a reduction kernel of its
+    own, most of them of one scalar. The mean over updates of each batch mean is the same number
+    (every batch has B rows), up to the order of the sum."""
+    return p.all_mean({key: jnp.mean(value) if value.ndim else value for key, value in metrics.items()})
 
 
 def init_state(p: Parts, obs_size: int, action_size: int, key: jax.Array) -> LearnerState:
@@ -215,7 +234,9 @@ def update_keys(key: jax.Array) -> UpdateKeys:
 
 
 def update_step(p: Parts, state: LearnerState, batch: Batch, key: jax.Array):
-    """One update in Algorithm 1's order: lines 5-7, the rule's own step (8-9 for DEA), 10-11."""
+    """One update in Algorithm 1's order: lines 5-7, the rule's own step (8-9 for DEA), 10-11.
+    Its metrics are per row where they are batch means (``batch_means`` says why), and not yet
+    averaged over data-parallel devices."""
     keys = update_keys(key)
     target = bootstrap_target(p, state, batch, keys)
     critics_before = state.critic_params
@@ -238,20 +259,19 @@ def update_step(p: Parts, state: LearnerState, batch: Batch, key: jax.Array):
                                              state, batch.obs, critics, keys)
     state = state.replace(step=state.step + 1)
     metrics |= rule_metrics | policy_metrics | {"alpha/value": jnp.exp(state.log_alpha)} | p.rule.metrics(state.rule)
-    return state, p.all_mean(metrics), td
+    return state, metrics, td
 
 
 def critic_step(p: Parts, state: LearnerState, batch: Batch, target: "Target"):
     """Lines 6-7: the critics regress onto y_κ̄, then the targets follow by Polyak averaging."""
-    critic_params, critic_opt, loss, q_sa = gradient_step(
+    critic_params, critic_opt, _, (q_sa, row_loss) = gradient_step(
         p.tx["critic"], lambda params: critic_loss(p.critic, params, batch, target.y, p.cfg.critic_loss,
                                                    p.cfg.truncation == "mask"),
         state.critic_params, state.critic_opt, p.all_mean)
     target_params = optax.incremental_update(critic_params, state.target_params, p.cfg.tau)
-    metrics = {"critic/loss": loss, "critic/q_mean": jnp.mean(q_sa),
-               "critic/target_mean": jnp.mean(target.y),
-               "ensemble/disagreement": jnp.mean(agg.disagreement(q_sa)),
-               "ensemble/target_disagreement": jnp.mean(agg.disagreement(target.q_next))}
+    metrics = {"critic/loss": row_loss, "critic/q_mean": jnp.mean(q_sa, axis=0), "critic/target_mean": target.y,
+               "ensemble/disagreement": agg.disagreement(q_sa),
+               "ensemble/target_disagreement": agg.disagreement(target.q_next)}  # per row
     state = state.replace(critic_params=critic_params, critic_opt=critic_opt, target_params=target_params)
     return state, q_sa, metrics
 
@@ -260,7 +280,7 @@ def policy_step(p: Parts, state: LearnerState, obs: jax.Array, critic_params, ke
     """Lines 10-11: the actor ascends Q̃_κ − α log π on ``critic_params``, then α tracks the
     entropy target on the log π of the actor's sample or (``alpha_sample=own``) of one of its
     own, both from the policy before the actor step."""
-    actor_params, actor_opt, a_loss, log_prob = gradient_step(
+    actor_params, actor_opt, _, (log_prob, row_loss) = gradient_step(
         p.tx["actor"], lambda params: actor_loss(
             p.actor, p.critic, lambda q: p.rule.actor_reference(p.cfg, q, state.rule), params,
             critic_params, obs, jnp.exp(state.log_alpha), keys.actor),
@@ -273,11 +293,12 @@ def policy_step(p: Parts, state: LearnerState, obs: jax.Array, critic_params, ke
         state.log_alpha, state.alpha_opt, p.all_mean)
     state = state.replace(actor_params=actor_params, actor_opt=actor_opt,
                           log_alpha=log_alpha, alpha_opt=alpha_opt)
-    return state, {"actor/loss": a_loss, "actor/entropy": -jnp.mean(log_prob), "alpha/loss": al_loss}
+    return state, {"actor/loss": row_loss, "actor/entropy": -log_prob, "alpha/loss": al_loss}
 
 
 def skip_policy(state: LearnerState, obs, critic_params, keys):
-    return state, {"actor/loss": jnp.zeros(()), "actor/entropy": jnp.zeros(()), "alpha/loss": jnp.zeros(())}
+    rows = jnp.zeros(obs.shape[:1])
+    return state, {"actor/loss": rows, "actor/entropy": rows, "alpha/loss": jnp.zeros(())}
 
 
 class Target(NamedTuple):

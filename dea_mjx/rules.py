@@ -70,7 +70,8 @@ class Rule:
         return False
 
     def step(self, cfg, state: Any, inputs: RuleInputs, all_mean=lambda tree: tree) -> tuple[Any, dict]:
-        """The rule's own gradient steps; ``all_mean`` averages over data-parallel devices."""
+        """The rule's own gradient steps; ``all_mean`` averages over data-parallel devices. Each
+        metric is a scalar or one value per row ``[B]``, whose batch mean the log shows."""
         return state, {}
 
     def metrics(self, state: Any) -> dict:
@@ -135,7 +136,8 @@ def kappa_bar_loss(rho_bar, q_tilde, base, target_mean, target_disagreement, dis
     value = jnp.mean(safe_divide(jnp.abs(residual), target_disagreement))
     direction = jax.lax.stop_gradient(jnp.sign(residual) * discount)
     surrogate = -jnp.mean(direction) * kappa_bar
-    return directional_loss(value, surrogate), {"kappa/bar_residual": jnp.mean(residual)}
+    return directional_loss(value, surrogate), {"kappa/bar_loss": safe_divide(jnp.abs(residual), target_disagreement),
+                                                "kappa/bar_residual": residual}
 
 
 def kappa_loss(rho, q_mean, q_disagreement, y):
@@ -145,7 +147,8 @@ def kappa_loss(rho, q_mean, q_disagreement, y):
     value = jnp.mean(safe_divide(jnp.abs(residual), q_disagreement))
     direction = jax.lax.stop_gradient(jnp.sign(residual))
     surrogate = jnp.mean(direction) * agg.kappa_from_rho(rho)
-    return directional_loss(value, surrogate), {"kappa/actor_residual": jnp.mean(residual)}
+    return directional_loss(value, surrogate), {"kappa/actor_loss": safe_divide(jnp.abs(residual), q_disagreement),
+                                                "kappa/actor_residual": residual}
 
 
 class DEA(Rule):
@@ -185,14 +188,14 @@ class DEA(Rule):
         m, d = jnp.mean(q_sa, axis=0), agg.disagreement(q_sa)
         q_tilde = agg.dea_from(m, d, agg.kappa_from_rho(state.rho))
         tx = self._tx(cfg)
-        rho_bar, rho_bar_opt, kb_loss, kb_info = gradient_step(
+        rho_bar, rho_bar_opt, _, kb_info = gradient_step(
             tx, lambda r: kappa_bar_loss(r, q_tilde, inputs.base, m_bar, d_bar, inputs.discount),
             state.rho_bar, state.rho_bar_opt, all_mean)
         y_new = bootstrap(inputs.base, inputs.discount, agg.dea_from(m_bar, d_bar, agg.kappa_from_rho(rho_bar)))
-        rho, rho_opt, k_loss, k_info = gradient_step(
+        rho, rho_opt, _, k_info = gradient_step(
             tx, lambda r: kappa_loss(r, m, d, y_new), state.rho, state.rho_opt, all_mean)
         new = KappaState(rho_bar=rho_bar, rho=rho, rho_bar_opt=rho_bar_opt, rho_opt=rho_opt)
-        return new, {"kappa/bar_loss": kb_loss, "kappa/actor_loss": k_loss, **kb_info, **k_info}
+        return new, kb_info | k_info  # each loss and residual per row: the batch means are the losses
 
     def metrics(self, state: KappaState):
         return {"kappa/bar": agg.kappa_from_rho(state.rho_bar), "kappa/actor": agg.kappa_from_rho(state.rho)}

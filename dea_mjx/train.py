@@ -125,29 +125,32 @@ def make_core(cfg, obs_size: int, action_size: int, axis_name: str | None = None
         batches = jax.tree.map(lambda x: x.reshape((updates, batch_size) + x.shape[1:]), rows)
 
         # The metrics are summed in the loop's carry rather than stacked per update and
-        # averaged after it: the same means without writing U rows of every metric. They are
-        # summed as one flat vector: one addition per update, where a sum per metric is a
-        # kernel of its own on a GPU.
+        # averaged after it: the same means without writing U rows of every metric. The scalar
+        # ones are summed as one flat vector (one addition per update, where a sum per metric is
+        # a kernel of its own on a GPU), the per-row ones (``batch_means``) as one [metrics, B]
+        # array, each reduced to its mean once, after the loop, not once per update.
         keys = jax.random.split(k_update, updates)
-        shapes = jax.eval_shape(lambda s, xs: learner.update(s, *xs)[1], state.learner,
+        shapes = jax.eval_shape(lambda s, xs: learner.update_rows(s, *xs)[1], state.learner,
                                 jax.tree.map(lambda x: x[0], (batches, keys)))
-        zeros, unflatten = ravel_pytree(jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes))
+        per_row = sorted(key for key, shape in shapes.items() if shape.ndim)
+        scalars = {key: jnp.zeros(shape.shape, shape.dtype) for key, shape in shapes.items() if key not in per_row}
+        zeros, unflatten = ravel_pytree(scalars)
 
         def one_update(carry, inputs):
-            learner_state, sums = carry
-            if replay.uses_td:
-                learner_state, metrics, td = learner.update_td(learner_state, *inputs)
-            else:  # the TD errors are not even collected
-                (learner_state, metrics), td = learner.update(learner_state, *inputs), None
-            return (learner_state, sums + ravel_pytree(metrics)[0]), td
+            learner_state, sums, row_sums = carry
+            learner_state, metrics, td = learner.update_rows(learner_state, *inputs)
+            flat = ravel_pytree({key: metrics[key] for key in scalars})[0]
+            row_sums = row_sums + jnp.stack([metrics[key] for key in per_row])
+            return (learner_state, sums + flat, row_sums), td if replay.uses_td else None  # else not collected
 
         # ``update_unroll``: on a GPU each iteration of a loop copies its predicate to the host and
         # waits for it; unrolled, the U updates are one straight-line program. The default, 1,
         # keeps the loop at every U (U = 1 included).
         unroll = True if 1 < updates <= cfg.update_unroll else cfg.update_unroll
-        (learner_state, sums), td = jax.lax.scan(one_update, (state.learner, zeros), (batches, keys),
-                                                 unroll=unroll)
-        metrics = unflatten(sums / updates)
+        start = (state.learner, zeros, jnp.zeros((len(per_row), batch_size)))
+        (learner_state, sums, row_sums), td = jax.lax.scan(one_update, start, (batches, keys), unroll=unroll)
+        row_means = dict(zip(per_row, jnp.mean(row_sums, axis=1) / updates))
+        metrics = learner.parts.all_mean(unflatten(sums / updates) | row_means)
         replay_state = state.replay
         if replay.uses_td:
             replay_state = replay.observe(state.replay, picked, td.reshape(-1))
