@@ -1,9 +1,9 @@
 """``python -m dea_mjx.bench --quick``: one row of each kind, and the JSON names who is who."""
 
+import importlib
 import json
 
-import importlib
-
+import jax
 import pytest
 
 from dea_mjx import bench as benchmark
@@ -281,6 +281,15 @@ def test_kernels_per_update_ours_no_more_than_brax_sacs_and_dea_near_sac():
     flops = {r["shape"]: r["flops"] for r in found}
     assert flops["massive sac N=2"] <= flops["massive brax-sac N=2"], flops
     assert flops["massive dea N=10"] > 3 * flops["massive sac N=2"], flops
+    if jax.__version__ in KERNEL_BUDGET:  # another XLA fuses otherwise: the ceilings are its own
+        over = {shape: (rows[shape], most) for shape, most in KERNEL_BUDGET[jax.__version__].items()
+                if rows[shape] > most}
+        assert not over, f"kernels per update over the budget (found, most): {over}"
+
+
+# Kernels per update on XLA:CPU at the jax version they were counted with (docs/benchmarks.md, "The
+# kernel budget"): a change that launches more raises its line here, knowingly.
+KERNEL_BUDGET = {"0.10.2": {"massive sac N=2": 263, "massive dea N=10": 299, "faithful dea N=10": 204}}
 
 
 def test_a_kept_program_names_its_source_files_relative_to_where_they_were_imported_from():

@@ -248,8 +248,10 @@ def test_unrolled_updates_learn_what_the_loop_learns(tmp_path):
 
 
 def test_a_chunks_metrics_are_the_mean_of_its_updates_metrics():
-    # learn sums the U updates' metrics in one flat vector in the scan's carry; the result is
-    # each metric's mean over the U updates as the learner computes them one by one.
+    # learn sums the U updates' metrics in the scan's carry (the scalars as one flat vector, the
+    # per-row ones as one [metrics, B] array, reduced after the loop); the result is each
+    # metric's mean over the U updates as the learner computes them one by one, and the
+    # learner ends where the updates one by one take it.
     from dea_mjx.bench.counts import batches
     from dea_mjx.learner import make_learner
     from dea_mjx.replay import REPLAYS
@@ -265,7 +267,7 @@ def test_a_chunks_metrics_are_the_mean_of_its_updates_metrics():
     replay = REPLAYS[cfg.replay]
     state = state.replace(replay=replay.add(state.replay, rows))
     key = jax.random.PRNGKey(2)
-    _, metrics = jax.jit(core.learn)(state, key)
+    learned, metrics = jax.jit(core.learn)(state, key)
 
     k_sample, k_update = jax.random.split(key)
     drawn, _ = replay.sample(state.replay, k_sample, updates * batch)
@@ -276,5 +278,8 @@ def test_a_chunks_metrics_are_the_mean_of_its_updates_metrics():
         by_update.append(one)
     assert metrics.keys() == by_update[0].keys() and "kappa/bar" in metrics
     for name, value in metrics.items():
+        assert np.shape(value) == (), name  # a per-row metric leaves the chunk as its mean
         want = np.mean([float(m[name]) for m in by_update])
         np.testing.assert_allclose(float(value), want, rtol=1e-4, atol=1e-6, err_msg=name)
+    for a, b in zip(jax.tree.leaves(learned.learner), jax.tree.leaves(learner_state)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
