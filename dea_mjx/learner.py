@@ -111,7 +111,7 @@ class Learner(NamedTuple):
     init: Any  # key -> LearnerState
     update: Any  # (LearnerState, Batch, key) -> (LearnerState, metrics)
     update_td: Any  # (LearnerState, Batch, key) -> (LearnerState, metrics, td [B])
-    update_rows: Any  # (LearnerState, Batch, key) -> (LearnerState, row metrics, td [B]): ``per_row``
+    update_rows: Any  # the same, its batch-mean metrics per row [B] and per device (``batch_means``)
     actor: Actor
     critic: EnsembleCritic
     parts: "Parts"  # what the steps close over (for tools that read one step's values)
