@@ -119,7 +119,7 @@ FLAG_SETS = ("--xla_gpu_command_buffer_scheduling_mode=CONCURRENT", "--xla_gpu_g
 
 def mode_flags(args, s: Sizes, emit) -> None:
     """Our pair rows (``ours``) under each ``--xla-flags`` set, each in a fresh process (XLA
-    reads its flags once), the default first and again after the second set, so that drift
+    reads its flags once), the default first and again after the first set, so that drift
     between processes shows; every row's ``over_default`` is its rate over the default runs' mean."""
     import os
     import subprocess
