@@ -84,9 +84,10 @@ def critic_loss(critic: EnsembleCritic, params, batch: Batch, y: jax.Array, redu
     error = q - y[None]
     if mask_truncated and batch.truncated is not None:
         error = error * (1.0 - batch.truncated)[None]
+    squared = error ** 2
     if reduction == "half_mean":
-        return 0.5 * jnp.mean(error ** 2), (q, 0.5 * jnp.mean(error ** 2, axis=0))
-    return jnp.sum(jnp.mean(error ** 2, axis=1)), (q, jnp.sum(error ** 2, axis=0))
+        return 0.5 * jnp.mean(squared), (q, 0.5 * jnp.mean(squared, axis=0))
+    return jnp.sum(jnp.mean(squared, axis=1)), (q, jnp.sum(squared, axis=0))
 
 
 def actor_loss(actor: Actor, critic: EnsembleCritic, reference: Callable, actor_params, critic_params,

@@ -133,22 +133,21 @@ def kappa_bar_loss(rho_bar, q_tilde, base, target_mean, target_disagreement, dis
     where the literal quotient would be 0/0)."""
     kappa_bar = agg.kappa_from_rho(rho_bar)
     residual = q_tilde - bootstrap(base, discount, agg.dea_from(target_mean, target_disagreement, kappa_bar))
-    value = jnp.mean(safe_divide(jnp.abs(residual), target_disagreement))
+    per_row = safe_divide(jnp.abs(residual), target_disagreement)
     direction = jax.lax.stop_gradient(jnp.sign(residual) * discount)
     surrogate = -jnp.mean(direction) * kappa_bar
-    return directional_loss(value, surrogate), {"kappa/bar_loss": safe_divide(jnp.abs(residual), target_disagreement),
-                                                "kappa/bar_residual": residual}
+    return directional_loss(jnp.mean(per_row), surrogate), {"kappa/bar_loss": per_row, "kappa/bar_residual": residual}
 
 
 def kappa_loss(rho, q_mean, q_disagreement, y):
     """Eq. 7 as a function of ρ: mean_B |Q̃_κ − y_κ̄| / δ(s, a), Q̃_κ = m + κ δ.
     Gradient: sign(Q̃_κ − y_κ̄) per sample, times dκ/dρ (Sec. 5)."""
     residual = agg.dea_from(q_mean, q_disagreement, agg.kappa_from_rho(rho)) - y
-    value = jnp.mean(safe_divide(jnp.abs(residual), q_disagreement))
+    per_row = safe_divide(jnp.abs(residual), q_disagreement)
     direction = jax.lax.stop_gradient(jnp.sign(residual))
     surrogate = jnp.mean(direction) * agg.kappa_from_rho(rho)
-    return directional_loss(value, surrogate), {"kappa/actor_loss": safe_divide(jnp.abs(residual), q_disagreement),
-                                                "kappa/actor_residual": residual}
+    return directional_loss(jnp.mean(per_row), surrogate), {"kappa/actor_loss": per_row,
+                                                            "kappa/actor_residual": residual}
 
 
 class DEA(Rule):
