@@ -5,6 +5,10 @@ run's policy as a function; ``python -m dea_mjx.play RUN_DIR`` rolls it out, pri
 and writes a video.
 """
 
+from dea_mjx import xla_options
+
+xla_options.apply()  # before any JAX backend starts: XLA reads its options once (xla_options.py)
+
 __all__ = ["load_policy"]
 
 

@@ -109,20 +109,23 @@ def mode_ours(args, s: Sizes, emit) -> None:
 
 
 # XLA options worth timing on a GPU (``--modes flags``; docs/benchmarks.md has those timed, among
-# them cuBLAS for every matmul, cuBLASLt and Triton's wider tiling search, none faster): the CUDA
-# graph's kernels ordered by their dependencies alone, so that independent ones may run at once
-# (an update's many small kernels leave most of the card idle), the older switch for the same,
-# and loops of known trip count unrolled inside the graph.
-FLAG_SETS = ("--xla_gpu_command_buffer_scheduling_mode=CONCURRENT", "--xla_gpu_graph_enable_concurrent_region=true",
-             "--xla_gpu_command_buffer_unroll_loops=true")
+# them cuBLAS for every matmul, cuBLASLt, Triton's wider tiling search and loops unrolled inside
+# the CUDA graph, none faster): XLA's own order of a graph's kernels, one after the other, against
+# this project's default (``dea_mjx/xla_options.py``: ordered by their dependencies alone), and
+# the older switch that lets independent kernels of a graph run at once.
+FLAG_SETS = ("--xla_gpu_command_buffer_scheduling_mode=LHS", "--xla_gpu_graph_enable_concurrent_region=true")
 
 
 def mode_flags(args, s: Sizes, emit) -> None:
     """Our pair rows (``ours``) under each ``--xla-flags`` set, each in a fresh process (XLA
     reads its flags once), the default first and again after the first set, so that drift
-    between processes shows; every row's ``over_default`` is its rate over the default runs' mean."""
+    between processes shows; every row's ``over_default`` is its rate over the default runs' mean.
+    The default is this process's ``XLA_FLAGS`` (with the project's defaults); a set's option
+    replaces the default's value of the same option."""
     import os
     import subprocess
+
+    from dea_mjx.xla_options import merged
 
     flag_sets = args.xla_flags or list(FLAG_SETS)
     order = ["", *flag_sets[:1], "", *flag_sets[1:]]
@@ -133,7 +136,7 @@ def mode_flags(args, s: Sizes, emit) -> None:
     for run, flags in enumerate(order):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "rows.json"
-            env = dict(os.environ, XLA_FLAGS=" ".join(filter(None, (os.environ.get("XLA_FLAGS", ""), flags))))
+            env = dict(os.environ, XLA_FLAGS=merged(os.environ.get("XLA_FLAGS", ""), flags))
             start = time.perf_counter()
             done = subprocess.run([*base, "--out", str(out)], env=env, capture_output=True, text=True)
             if done.returncode != 0 or not out.is_file():
