@@ -111,11 +111,12 @@ class Config:
                                       "(member by member) | auto (on a CPU loop with critic_layer_norm, else vmap; "
                                       "batched on an accelerator)",
                               choices=("auto", "vmap", "batched", "loop"))
-    adam_layout: str = key("flat", "how Adam steps the actor's and the critics' parameters: flat (one "
+    adam_layout: str = key("auto", "how Adam steps the actor's and the critics' parameters: flat (one "
                                    "raveled vector per group: a few fused passes, but on every step a "
                                    "concatenation of the gradients) | leaves (leaf by leaf, no "
-                                   "concatenation); the same arithmetic element by element",
-                           choices=("flat", "leaves"))
+                                   "concatenation) | auto (leaves for vmapped seeds on an accelerator, "
+                                   "else flat); the same arithmetic element by element",
+                           choices=("auto", "flat", "leaves"))
     matmul_dtype: str = key("float32", "operands of the networks' matmuls: float32 | bfloat16 (float32 "
                                        "accumulation; changes the numerics, an accelerator option)",
                             choices=MATMUL_DTYPES)

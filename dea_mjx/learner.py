@@ -153,11 +153,22 @@ def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
     return actor, critic
 
 
+def adam_form(cfg) -> str:
+    """Where Adam's moments live (``adam_layout``). ``auto`` picks ``leaves`` for vmapped seeds
+    on an accelerator: there the concatenation of every seed's gradients that ``flat`` makes
+    each step costs more than the kernels per leaf it saves (docs/benchmarks.md, Adam's
+    layout); for one seed, and on a CPU, ``flat``."""
+    if cfg.adam_layout == "auto":
+        return "leaves" if cfg.seeds > 1 and jax.default_backend() != "cpu" else "flat"
+    return cfg.adam_layout
+
+
 def adam(cfg, step_size: float) -> optax.GradientTransformation:
-    """Adam for one network's parameters, on their raveled vector (``adam_layout=flat``: a few
-    fused passes instead of several per leaf, at the cost of concatenating the gradients each
-    step) or leaf by leaf (``leaves``). The arithmetic is elementwise either way: the same steps."""
-    return optax.flatten(optax.adam(step_size)) if cfg.adam_layout == "flat" else optax.adam(step_size)
+    """Adam for one network's parameters, on their raveled vector (``flat``: a few fused passes
+    instead of several per leaf, at the cost of concatenating the gradients each step) or leaf
+    by leaf (``leaves``), as ``adam_form`` says. The arithmetic is elementwise either way: the
+    same steps."""
+    return optax.flatten(optax.adam(step_size)) if adam_form(cfg) == "flat" else optax.adam(step_size)
 
 
 def entropy_target(cfg, action_size: int) -> float:

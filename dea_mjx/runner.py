@@ -21,7 +21,7 @@ from dea_mjx import backends, parallel, reliability
 from dea_mjx.checkpoint import Checkpointer
 from dea_mjx.config import Config, ConfigError, env_presets
 from dea_mjx.io import POLICY_FILE, host_description, write_atomic, write_json
-from dea_mjx.learner import critic_form
+from dea_mjx.learner import adam_form, critic_form
 from dea_mjx.logger import MetricsLogger, truncate_metrics
 from dea_mjx.programs import Programs, cache_label, enable_cache, fingerprint
 from dea_mjx.train import estimate_bytes
@@ -49,7 +49,10 @@ def make_out_dir(cfg: Config) -> Path:
 
 
 def resolved_config(cfg: Config, backend: str) -> dict:
-    return {**cfg.to_dict(), "backend": backend, "hidden_sizes": list(cfg.hidden_sizes)}
+    # Adam's layout as resolved: it decides the optimiser state's structure, so a resume or a
+    # policy loaded on another platform must restore the layout the checkpoint was written in.
+    return {**cfg.to_dict(), "backend": backend, "hidden_sizes": list(cfg.hidden_sizes),
+            "adam_layout": adam_form(cfg)}
 
 
 def write_config(cfg: Config, out: Path, backend: backends.Backend, spread: parallel.Spread) -> None:

@@ -8,7 +8,7 @@ from conftest import random_batch
 
 from dea_mjx import aggregation as agg
 from dea_mjx.config import Config
-from dea_mjx.learner import critic_form, make_learner
+from dea_mjx.learner import adam_form, critic_form, make_learner
 from dea_mjx.rules import RULES, kappa_bar_loss, kappa_loss, unread_keys
 
 GAMMA = 0.99
@@ -205,6 +205,15 @@ def test_adam_leaf_by_leaf_steps_as_on_the_raveled_vector(batch):
             np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7, err_msg=group)
     for name in ("critic/loss", "actor/loss", "kappa/bar", "alpha/value"):
         np.testing.assert_allclose(m_flat[name], m_leaves[name], rtol=1e-6, err_msg=name)
+
+
+def test_adam_layout_auto_steps_leaf_by_leaf_only_for_vmapped_seeds_on_an_accelerator(monkeypatch):
+    for backend, one_seed, ten_seeds in (("cpu", "flat", "flat"), ("gpu", "flat", "leaves")):
+        monkeypatch.setattr(jax, "default_backend", lambda: backend)
+        assert adam_form(Config(seeds=1)) == one_seed, backend
+        assert adam_form(Config(seeds=10)) == ten_seeds, backend
+        for layout in ("flat", "leaves"):
+            assert adam_form(Config(seeds=10, adam_layout=layout)) == layout
 
 
 def test_critic_members_auto_loops_only_for_layer_norm_on_a_cpu_and_batches_on_an_accelerator(monkeypatch):

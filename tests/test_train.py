@@ -103,6 +103,8 @@ def test_metrics_file_is_complete(tmp_path):
     assert last["updates"] == (160 - 64) // 2
     assert (tmp_path / "config.yaml").exists() and (tmp_path / "params.msgpack").exists()
     assert any((tmp_path / "tb").iterdir())
+    # Adam's layout as resolved (it shapes the checkpoint), so that a resume elsewhere restores it
+    assert "adam_layout: flat" in (tmp_path / "config.yaml").read_text().splitlines()
 
 
 @pytest.mark.slow  # compiles Playground's cheetah: ~70 s on a 2-core CPU

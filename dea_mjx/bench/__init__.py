@@ -269,7 +269,7 @@ def mode_adam(args, s: Sizes, emit) -> None:
     """``adam_layout=flat`` beside ``leaves``, interleaved: Adam on each network's raveled
     parameters (a concatenation of the gradients every step) or leaf by leaf; the faithful
     N = 10, UTD 20 update at 1 and 10 seeds, and with ``--envs`` the massive preset's DEA chunk."""
-    layouts = FACTS["adam_layout"]["choices"]  # ("flat", "leaves")
+    layouts = ("flat", "leaves")
     side_by_side(args, s, emit, "adam_layout", layouts, layouts, "leaves_over_flat")
 
 
