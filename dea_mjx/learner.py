@@ -156,8 +156,8 @@ def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
 def adam_form(cfg) -> str:
     """Where Adam's moments live (``adam_layout``). ``auto`` picks ``leaves`` for vmapped seeds
     on an accelerator: there the concatenation of every seed's gradients that ``flat`` makes
-    each step costs more than the kernels per leaf it saves (docs/benchmarks.md, Adam's
-    layout); for one seed, and on a CPU, ``flat``."""
+    each step costs more than the kernels per leaf it saves (docs/benchmarks.md, the faithful
+    update); for one seed, and on a CPU, ``flat``."""
     if cfg.adam_layout == "auto":
         return "leaves" if cfg.seeds > 1 and jax.default_backend() != "cpu" else "flat"
     return cfg.adam_layout
