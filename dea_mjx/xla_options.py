@@ -16,10 +16,10 @@ import os
 from typing import MutableMapping
 
 DEFAULTS = {
-    # A chunk's updates run as CUDA graphs of many small kernels. XLA's default chains a graph's
-    # kernels one after the other; CONCURRENT links each kernel to those whose buffers it
-    # reads or writes, so independent kernels (the ensemble's losses, the actor's and the
-    # critics' Adam steps) run side by side and fill a GPU that one of them leaves half idle.
+    # A chunk's updates run as CUDA graphs of many small kernels. XLA's default (LHS) runs a
+    # graph's kernels in the program's schedule, each after the one before it; CONCURRENT links
+    # each kernel only to those whose buffers it reads or writes, so that kernels that do not
+    # depend on each other may run at once and fill a GPU that one small kernel leaves idle.
     # A GPU-only option: on a CPU it is read and ignored.
     "xla_gpu_command_buffer_scheduling_mode": "CONCURRENT",
 }
