@@ -30,6 +30,12 @@ def options_in(flags: str) -> set[str]:
     return {word[2:].split("=", 1)[0] for word in flags.split() if word.startswith("--")}
 
 
+def option_value(flags: str, name: str) -> str | None:
+    """The value an ``XLA_FLAGS`` string gives option ``name`` (its last), or None."""
+    values = [w.split("=", 1)[1] if "=" in w else "" for w in flags.split() if options_in(w) == {name}]
+    return values[-1] if values else None
+
+
 def with_defaults(flags: str) -> str:
     """``flags`` with each of ``DEFAULTS`` appended that it does not already set."""
     present = options_in(flags)

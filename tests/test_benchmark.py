@@ -89,6 +89,24 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
     assert "pre_update_over_updated" in rows[1] and "pre_update_over_updated" not in rows[0]
 
 
+def test_profile_rows_name_the_cuda_graphs_kernel_order_and_warn_under_the_concurrent_one(monkeypatch, capsys):
+    """On a GPU each profile row says which order its graphs ran in, and the concurrent order
+    (the default) is warned of: its profiled times are not kernel times. A CPU names none."""
+    monkeypatch.setattr(benchmark, "faithful_call", lambda *a, **k: (None, {"seeds": a[4]}))
+    monkeypatch.setattr(benchmark, "profile", lambda call, updates: {"busy_us_per_update": 1.0})
+    sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs="ant", parallel="8"))
+    args = benchmark.argparse.Namespace(envs=None, set=[])
+    for backend, flags, order, warned in (("gpu", "--xla_gpu_command_buffer_scheduling_mode=CONCURRENT", "CONCURRENT", True),
+                                          ("gpu", "--xla_gpu_command_buffer_scheduling_mode=LHS", "LHS", False),
+                                          ("cpu", "--xla_gpu_command_buffer_scheduling_mode=CONCURRENT", None, False)):
+        monkeypatch.setattr(jax, "default_backend", lambda: backend)
+        monkeypatch.setenv("XLA_FLAGS", flags)
+        rows = []
+        benchmark.mode_profile(args, sizes, lambda *emitted: rows.extend(emitted))
+        assert [(r["seeds"], r["graph_order"]) for r in rows] == [(1, order), (2, order)]
+        assert ("concurrent order" in capsys.readouterr().err) == warned
+
+
 def test_the_flags_mode_runs_each_flag_set_in_a_process_of_its_own_beside_two_defaults(monkeypatch):
     """``--modes flags``: our pair rows in a fresh process per XLA flag set (XLA reads its flags
     once), the default before the first set and again after it; each row's ``over_default`` is

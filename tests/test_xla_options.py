@@ -32,6 +32,8 @@ def test_merged_flags_replace_an_option_of_the_same_name_and_keep_the_rest():
     assert xla_options.merged(base, "") == base
     assert xla_options.merged("", "--a=1 --b") == "--a=1 --b"
     assert xla_options.options_in("--a=1 --b x --c=d=e") == {"a", "b", "c"}
+    assert xla_options.option_value(f"--{MODE}=CONCURRENT --b --{MODE}=LHS", MODE) == "LHS"
+    assert xla_options.option_value("--b", "b") == "" and xla_options.option_value("--b", MODE) is None
 
 
 def test_importing_the_package_sets_them_before_jax_starts_and_this_jax_accepts_them():

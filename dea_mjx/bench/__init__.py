@@ -316,16 +316,33 @@ def mode_faithful(args, s: Sizes, emit) -> None:
 
 def mode_profile(args, s: Sizes, emit) -> None:
     """Where one update's time goes, under the JAX profiler: the faithful N = 10, UTD 20 update,
-    then with ``--envs`` the massive preset's chunk (SAC rule and DEA)."""
+    then with ``--envs`` the massive preset's chunk (SAC rule and DEA). Each row names the
+    CUDA graphs' kernel order it ran in (``graph_order``): under the concurrent order, the
+    project's default, the profiled wall time is mostly the profiler's and its busy time adds up kernels
+    that overlap (docs/benchmarks.md), so a profile of kernel times wants XLA's order
+    (``XLA_FLAGS=--xla_gpu_command_buffer_scheduling_mode=LHS``)."""
+    import os
+
+    import jax
+
+    from dea_mjx.xla_options import option_value
+
+    order = None  # a GPU's: a CPU runs no CUDA graphs
+    if jax.default_backend() == "gpu":
+        order = option_value(os.environ.get("XLA_FLAGS", ""), "xla_gpu_command_buffer_scheduling_mode") or "LHS"
+    if order == "CONCURRENT":
+        print("profile: CUDA graphs in the concurrent order: the profiled wall time is mostly the profiler's, and "
+              "busy time adds up overlapping kernels (XLA_FLAGS=--xla_gpu_command_buffer_scheduling_mode=LHS "
+              "times kernels one after another)", file=sys.stderr)
     for seeds in (1, 2) if s.quick else (1, 10):
         call, row = faithful_call(11, 3, 10, 20, seeds, 5)
-        emit(row | {"mode": "profile", **profile(call, 20 * 5)})
+        emit(row | {"mode": "profile", "graph_order": order, **profile(call, 20 * 5)})
     for name in s.envs if args.envs else []:
         for n in s.parallel:
             for algo, ensemble in (("sac", 2), ("dea", 10)):
                 call, row, _ = massive_call(name, n, 4, ("regime=massive", f"algo={algo}",
                                                          f"ensemble_size={ensemble}", *args.set))
-                emit(row | {"mode": "profile", **profile(call, 4 * row["updates_per_step"])})
+                emit(row | {"mode": "profile", "graph_order": order, **profile(call, 4 * row["updates_per_step"])})
 
 
 def mode_launches(args, s: Sizes, emit) -> None:
