@@ -89,6 +89,31 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
     assert "pre_update_over_updated" in rows[1] and "pre_update_over_updated" not in rows[0]
 
 
+def test_the_options_mode_times_none_each_option_and_both_in_turn(monkeypatch):
+    """``--modes options``: the faithful update with no numerics-changing option, each alone and
+    both, timed interleaved, each row naming its options and its rate over the row without."""
+    made = []
+
+    def fake_call(*args, overrides=(), **kwargs):
+        made.append(overrides)
+        return (lambda: None), {"kind": "dea", "seeds": args[4]}
+
+    monkeypatch.setattr(benchmark, "faithful_call", fake_call)
+    monkeypatch.setattr(benchmark, "interleaved", lambda calls, repeats: [
+        (1.0, [0.4 / (i + 1)] * repeats) for i, _ in enumerate(calls)])
+    rows = []
+    args = benchmark.argparse.Namespace(set=["adam_layout=leaves"], envs=None)
+    sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs=None, parallel=None))
+    benchmark.mode_options(args, sizes, lambda *emitted: rows.extend(emitted))
+    pre, bf16 = benchmark.NUMERICS_OPTIONS
+    assert made == [("adam_layout=leaves",), (pre, "adam_layout=leaves"), (bf16, "adam_layout=leaves"),
+                    (pre, bf16, "adam_layout=leaves")] * 2  # 1 seed, then 2
+    assert [r["options"] for r in rows[:4]] == [[], [pre], [bf16], [pre, bf16]]
+    assert [r["over_none"] for r in rows[:4]] == pytest.approx([1.0, 2.0, 3.0, 4.0])
+    assert [r["seeds"] for r in rows] == [1] * 4 + [2] * 4
+    assert all(r["settings"] == ["adam_layout=leaves"] for r in rows)
+
+
 def test_profile_rows_name_the_cuda_graphs_kernel_order_and_warn_under_the_concurrent_one(monkeypatch, capsys):
     """On a GPU each profile row says which order its graphs ran in, and the concurrent order
     (the default) is warned of: its profiled times are not kernel times. A CPU names none."""

@@ -7,6 +7,11 @@ cells:
   - {task: Hopper-v5, algo: dea, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 370}
   - {task: Hopper-v5, algo: redq, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 300}
   - {task: Hopper-v5, algo: sac, regime: sample_efficient, seeds: 5, steps: 25000, cost_s: 280}
+  # DEA with the two options that change numerics for speed (docs/benchmarks.md, the faithful
+  # update): kappa on the critics before the critic step, bfloat16 matmul operands; the DEA
+  # cell's seeds, so the two compare. cost_s: the DEA cell's wall less the learner's speed-up.
+  - {task: Hopper-v5, algo: dea, name: dea-pre-update-bf16, regime: sample_efficient, seeds: 5, steps: 25000,
+     cost_s: 300, extra: [kappa_critics=pre_update, matmul_dtype=bfloat16]}
   # Interactive regime (N = 2, UTD 1), dm_control on CPU MuJoCo, 100k env steps. The DEA cell's
   # cut attempt on an H100 (92% in 569 s: 4.6 ms a vector step while training, ~14 s each of
   # seven evaluations of 10 episodes per seed) put the cell at ~620 s, over the ~570 s a call

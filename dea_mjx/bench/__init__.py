@@ -273,6 +273,35 @@ def mode_adam(args, s: Sizes, emit) -> None:
     side_by_side(args, s, emit, "adam_layout", layouts, layouts, "leaves_over_flat")
 
 
+# The options that change the numbers, each with a learning comparison in docs/results.md
+# (``--modes options`` times them alone and together): DEA's κ steps on the critics from before
+# this update's critic step (two ensemble passes fewer), and bfloat16 matmul operands.
+NUMERICS_OPTIONS = ("kappa_critics=pre_update", "matmul_dtype=bfloat16")
+
+
+def option_sets(options: tuple[str, ...]) -> list[tuple[str, ...]]:
+    """None of the options, each alone, then all together: (), (a,), (b,), (a, b)."""
+    return [(), *((option,) for option in options), *([tuple(options)] if len(options) > 1 else [])]
+
+
+def mode_options(args, s: Sizes, emit) -> None:
+    """The options that change numerics (``NUMERICS_OPTIONS``), none, each alone and together,
+    interleaved: the faithful N = 10, UTD 20 update at 1 and 10 seeds (``--quick``: 1 and 2);
+    each row's ``over_none`` is its rate over the row without options. (The massive preset
+    already reads κ before the critic step; its bfloat16 row is ``--modes dtype``.)"""
+    steps_per_call = 10 if s.quick else 50
+    sets = option_sets(NUMERICS_OPTIONS)
+    for seeds in (1, 2) if s.quick else (1, 10):
+        callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(*options, *args.set))
+                   for options in sets]
+        timings = interleaved([call for call, _ in callers], max(s.repeats, 5))
+        rows = [with_rates(row | {"options": list(options)}, first, times, 20 * steps_per_call)
+                for (_, row), (first, times), options in zip(callers, timings, sets)]
+        for row in rows:
+            row["over_none"] = row["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
+        emit(*with_settings(rows, args.set))
+
+
 def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
     """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
     update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
@@ -360,7 +389,7 @@ MODES: dict[str, Callable] = {
     "compile": mode_compile, "replay": mode_replay, "sbx": mode_sbx, "members": mode_members,
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
     "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa, "batched": mode_batched,
-    "adam": mode_adam, "ours": mode_ours, "flags": mode_flags,
+    "adam": mode_adam, "options": mode_options, "ours": mode_ours, "flags": mode_flags,
 }
 
 
@@ -379,7 +408,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", default="1,5", help="seed counts of the preset and loop rows")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a config setting for our preset, pair, ours, flags, compile, loop, launches, dtype, "
-                        "unroll, kappa, batched and adam rows (repeatable)")
+                        "unroll, kappa, batched, adam and options rows (repeatable)")
     parser.add_argument("--workers", default="0", help="comma list of env worker processes of the loop rows "
                         "(env_workers and eval_workers; 0 = the envs in the run's own process)")
     parser.add_argument("--xla-flags", action="append", metavar="FLAGS",
