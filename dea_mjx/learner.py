@@ -153,13 +153,14 @@ def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
     return actor, critic
 
 
-def adam_form(cfg) -> str:
-    """Where Adam's moments live (``adam_layout``). ``auto`` picks ``leaves`` for vmapped seeds
-    on an accelerator: there the concatenation of every seed's gradients that ``flat`` makes
-    each step costs more than the kernels per leaf it saves (docs/benchmarks.md, the faithful
-    update); for one seed, and on a CPU, ``flat``."""
+def adam_form(cfg, platform: str | None = None) -> str:
+    """Where Adam's moments live (``adam_layout``) on ``platform`` (default: JAX's backend).
+    ``auto`` picks ``leaves`` for vmapped seeds on an accelerator: there the concatenation of
+    every seed's gradients that ``flat`` makes each step costs more than the kernels per leaf it
+    saves (docs/benchmarks.md, the faithful update); for one seed, and on a CPU, ``flat``."""
     if cfg.adam_layout == "auto":
-        return "leaves" if cfg.seeds > 1 and jax.default_backend() != "cpu" else "flat"
+        platform = platform or jax.default_backend()
+        return "leaves" if cfg.seeds > 1 and platform != "cpu" else "flat"
     return cfg.adam_layout
 
 

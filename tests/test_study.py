@@ -391,6 +391,7 @@ def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
     import yaml
 
     from dea_mjx.config import HOST_ONLY, load_config
+    from dea_mjx.learner import adam_form
     from dea_mjx.rules import unread_keys
 
     checked = 0
@@ -401,7 +402,9 @@ def test_every_finished_cell_runs_again_with_the_settings_it_ran_with():
             if cell["algo"] == "brax-sac" or not (run / "cell.json").exists():
                 continue
             ran = yaml.safe_load((run / "config.yaml").read_text())
-            now = load_config(run_settings(study.command(cell, run))).to_dict()
+            cfg = load_config(run_settings(study.command(cell, run)))
+            # config.yaml records Adam's layout as resolved on the platform the cell ran on
+            now = cfg.to_dict() | {"adam_layout": adam_form(cfg, ran.get("derived", {}).get("platform"))}
             changed = {k: (ran[k], now[k]) for k in ran.keys() & now.keys()
                        if k not in HOST_ONLY and k not in unread_keys(cell["algo"])
                        and (tuple(ran[k]) if isinstance(ran[k], list) else ran[k]) != now[k]}

@@ -1,0 +1,74 @@
+env: Hopper-v5
+backend: host
+algo: dea
+regime: sample_efficient
+profile: ''
+parallel_envs: 1
+seeds: 5
+seed: 0
+total_steps: 25000
+warmup_steps: 5000
+updates_per_step: 20
+batch_size: 256
+update_unroll: 1
+buffer_size: 1000000
+replay: uniform
+ensemble_size: 10
+hidden_sizes:
+- 256
+- 256
+critic_layer_norm: false
+critic_members: auto
+adam_layout: leaves
+matmul_dtype: bfloat16
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+kappa_lr: 0.0003
+alpha_init: 1.0
+target_entropy: null
+kappa_bar_init: -0.8
+kappa_init: 0.0
+learn_kappa: true
+kappa_critics: pre_update
+policy_delay: 1
+redq_subset_size: 2
+normalize_obs: false
+reward_scale: 1.0
+target_entropy_scale: 1.0
+alpha_loss: log_alpha
+alpha_sample: actor
+layer_norm_at: pre_activation
+actor_critics: updated
+critic_loss: sum
+policy_std: exp_clip
+kernel_init: lecun_normal
+autoreset: fresh
+truncation: bootstrap
+warmup_actions: uniform
+episode_length: 0
+action_repeat: 0
+env_workers: 0
+eval_workers: 0
+eval_every: 4167
+eval_episodes: 10
+log_every: 2084
+out_dir: docs/results/faithful/Hopper-v5/dea-pre-update-bf16
+progress: true
+compile_cache: 'on'
+checkpoint_every: 0
+keep: 1
+resume: false
+devices: 0
+device_strategy: seeds
+derived:
+  replay_ratio: 5120.0
+  vector_steps: 25000
+  total_updates: 400020
+  platform: gpu
+  critic_members: batched
+  devices: 1
+  device_strategy: seeds
+  device_kind: NVIDIA H200
