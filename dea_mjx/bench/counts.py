@@ -6,7 +6,8 @@ default backend; ``kernels.launches`` counts what the scan's body launches (one 
 Counting needs no timing, so a CPU answers "did this change add launches?" (its count is
 XLA:CPU's, a GPU's is XLA:GPU's: compare counts within one backend). Each row also carries the
 update's arithmetic (``flops``, XLA's cost analysis of the same program; fusion does not change
-it): what a kernel count cannot say, how much work the launches do between them.
+it) and what its kernels read and write (``bytes``, which fusion does change): what a kernel
+count cannot say, how much work the launches do between them.
 """
 
 from __future__ import annotations
@@ -82,11 +83,14 @@ def brax_program(batch: int, updates: int, layer_norm: bool = True, hidden: tupl
     return jax.jit(run).lower(state, batches(batch, updates), jax.random.PRNGKey(1)).compile()
 
 
-def flops(compiled) -> float:
-    """The floating-point operations of one update: XLA's cost analysis of the program, which
-    counts a loop's body once (so: one update, plus the block's few row draws around it)."""
+def program_cost(compiled) -> dict:
+    """XLA's cost analysis of a compiled program, which counts a loop's body once (so: one
+    update, plus the little around the loop): ``flops``, and ``bytes``, what its kernels read
+    and write in all (after fusion: on a GPU the device-memory traffic a memory-bound update's
+    time follows)."""
     cost = compiled.cost_analysis()
-    return float((cost[0] if isinstance(cost, (list, tuple)) else cost)["flops"])
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+    return {"flops": float(cost["flops"]), "bytes": float(cost.get("bytes accessed", 0.0))}
 
 
 def without_folders(hlo: str) -> str:
@@ -120,9 +124,10 @@ def overridden(settings: list[str], sets: list[str]) -> list[str]:
 def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256),
                        hlo: Path | None = None) -> list[dict]:
     """Per update: the launches of ours at each of ``SHAPES`` and of Brax SAC at the massive
-    preset's shape, with the count by opcode and the arithmetic (``flops``); ``sets`` are extra
-    settings for ours; ``hlo``, a folder for each program's optimised HLO. The count does not
-    depend on the widths (``hidden``); the time and the arithmetic do."""
+    preset's shape, with the count by opcode, the arithmetic and the memory traffic
+    (``program_cost``); ``sets`` are extra settings for ours; ``hlo``, a folder for each
+    program's optimised HLO. The count does not depend on the widths (``hidden``); the time,
+    the arithmetic and the traffic do."""
     platform = jax.default_backend()
     rows = []
     widths = f"hidden_sizes=[{','.join(map(str, hidden))}]"
@@ -133,12 +138,12 @@ def update_launch_rows(sets: list[str] = (), hidden: tuple[int, ...] = (256, 256
         counted = launches(compiled.as_text())
         rows.append({"kind": "launches", "side": "ours", "shape": name, "platform": platform,
                      "batch_size": batch, "updates_per_step": updates, "settings": [*settings, *sets],
-                     "per_update": counted["largest_loop_body"], "flops": flops(compiled),
+                     "per_update": counted["largest_loop_body"], **program_cost(compiled),
                      "by_opcode": counted["largest_loop_body_by_opcode"]})
     compiled = brax_program(512, 8, hidden=hidden)
     keep_hlo(hlo, "brax massive brax-sac N=2", compiled)
     counted = launches(compiled.as_text())
     rows.append({"kind": "launches", "side": "brax", "shape": "massive brax-sac N=2", "platform": platform,
                  "batch_size": 512, "updates_per_step": 8, "per_update": counted["largest_loop_body"],
-                 "flops": flops(compiled), "by_opcode": counted["largest_loop_body_by_opcode"]})
+                 **program_cost(compiled), "by_opcode": counted["largest_loop_body_by_opcode"]})
     return rows

@@ -42,9 +42,12 @@ def with_rates(row: dict, first: float, times: list[float], updates_per_call: in
     """The row with compile seconds and median updates/s from a caller's timings."""
     med = statistics.median(times)
     row = dict(row)
-    return {**row, "compile_s": first - med + row.pop("compile_ahead_s", 0.0), "chunk_s": med,
-            "updates_per_s_per_seed": updates_per_call / med,
-            "updates_per_s_total": row["seeds"] * updates_per_call / med}
+    row = {**row, "compile_s": first - med + row.pop("compile_ahead_s", 0.0), "chunk_s": med,
+           "updates_per_s_per_seed": updates_per_call / med,
+           "updates_per_s_total": row["seeds"] * updates_per_call / med}
+    if "gbytes_per_update" in row:  # the device-memory traffic this rate implies (all seeds)
+        row["gbytes_per_s"] = row["gbytes_per_update"] * updates_per_call / med
+    return row
 
 
 def interleaved(calls: list, repeats: int) -> list[tuple[float, list[float]]]:

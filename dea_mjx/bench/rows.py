@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dea_mjx.bench.counts import program_cost
 from dea_mjx.bench.kernels import launches
 from dea_mjx.bench.measure import interleaved, peak_bytes, timed, with_rates
 
@@ -133,9 +134,11 @@ def faithful_call(obs_size: int, action_size: int, ensemble: int, updates: int, 
             np.asarray(act)  # the host needs the action every step, as in training
         return act
 
+    cost = program_cost(step_fn)  # one update of all seeds (the loop's body), with the store and action
     row = {"kind": cfg.algo, "mode": "faithful", "ensemble_size": ensemble, "updates_per_step": updates,
            "seeds": seeds, "batch_size": batch, "compile_ahead_s": ahead_s,
-           "launches": launches(step_fn.as_text())}
+           "launches": launches(step_fn.as_text()),
+           "gflop_per_update": cost["flops"] / 1e9, "gbytes_per_update": cost["bytes"] / 1e9}
     return call, row
 
 
