@@ -90,12 +90,12 @@ def critic_loss(critic: EnsembleCritic, params, batch: Batch, y: jax.Array, redu
     return jnp.sum(jnp.mean(squared, axis=1)), (q, jnp.sum(squared, axis=0))
 
 
-def actor_loss(actor: Actor, critic: EnsembleCritic, reference: Callable, actor_params, critic_params,
+def actor_loss(actor: Actor, critic_q: Callable, reference: Callable, actor_params, critic_params,
                obs: jax.Array, alpha: jax.Array, key: jax.Array):
-    """Line 10, Eq. 5: −mean_B [Q̃(s, a_φ) − α log π(a_φ|s)]; aux: log π(a_φ|s) [B] and each
-    row's loss [B]."""
+    """Line 10, Eq. 5: −mean_B [Q̃(s, a_φ) − α log π(a_φ|s)], ``critic_q(params, obs, action)``
+    the ensemble's Q ``[N, B]``; aux: log π(a_φ|s) [B] and each row's loss [B]."""
     action, log_prob = sample_action(actor, actor_params, obs, key)
-    q_tilde = reference(critic.apply(critic_params, obs, action))
+    q_tilde = reference(critic_q(critic_params, obs, action))
     return jnp.mean(alpha * log_prob - q_tilde), (log_prob, alpha * log_prob - q_tilde)
 
 
@@ -126,6 +126,7 @@ class Parts(NamedTuple):
     critic: EnsembleCritic
     rule: Rule
     tx: dict  # optimiser per parameter group: actor, critic, alpha
+    critic_q: Callable  # (params, obs, action) -> Q [N, B] for a pass that needs no gradient of params
     entropy_target: float
     all_mean: Callable  # mean over data-parallel devices (identity on one device)
 
@@ -151,6 +152,17 @@ def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
                             form=critic_form(cfg), matmul_dtype=cfg.matmul_dtype,
                             layer_norm_at=cfg.layer_norm_at, kernel_init=cfg.kernel_init)
     return actor, critic
+
+
+def critic_passes(cfg, critic: EnsembleCritic) -> Callable:
+    """How the passes run that read the critics but differentiate none of their parameters (the
+    target, the rule's inputs, the actor's loss): ``critic_kernel=fused`` runs each as one Pallas
+    kernel (``dea_mjx/fused.py``), ``xla`` as the critic step's own pass runs."""
+    if cfg.critic_kernel == "fused":
+        from dea_mjx.fused import critic_q
+
+        return lambda params, obs, action: critic_q(params, obs, action, cfg.matmul_dtype)
+    return critic.apply
 
 
 def adam_form(cfg, platform: str | None = None) -> str:
@@ -187,6 +199,7 @@ def make_learner(cfg, obs_size: int, action_size: int, axis_name: str | None = N
     parts = Parts(
         cfg=cfg, actor=actor, critic=critic, rule=RULES[cfg.algo],
         tx={"actor": adam(cfg, cfg.actor_lr), "critic": adam(cfg, cfg.critic_lr), "alpha": optax.adam(cfg.alpha_lr)},
+        critic_q=critic_passes(cfg, critic),
         entropy_target=entropy_target(cfg, action_size),
         all_mean=(lambda tree: tree) if axis_name is None else (lambda tree: jax.lax.pmean(tree, axis_name)))
 
@@ -256,8 +269,8 @@ def update_step(p: Parts, state: LearnerState, batch: Batch, key: jax.Array):
     state, q_sa, metrics = critic_step(p, state, batch, target)
     td = jnp.abs(jnp.mean(q_sa, axis=0) - target.y)
     if p.rule.reads_updated_critics(p.cfg):
-        inputs = RuleInputs(p.critic.apply(state.critic_params, batch.obs, batch.action),
-                            p.critic.apply(state.target_params, batch.next_obs, target.next_action),
+        inputs = RuleInputs(p.critic_q(state.critic_params, batch.obs, batch.action),
+                            p.critic_q(state.target_params, batch.next_obs, target.next_action),
                             target.base, target.discount)
     else:
         inputs = RuleInputs(q_sa, target.q_next, target.base, target.discount)
@@ -295,7 +308,7 @@ def policy_step(p: Parts, state: LearnerState, obs: jax.Array, critic_params, ke
     own, both from the policy before the actor step."""
     actor_params, actor_opt, _, (log_prob, row_loss) = gradient_step(
         p.tx["actor"], lambda params: actor_loss(
-            p.actor, p.critic, lambda q: p.rule.actor_reference(p.cfg, q, state.rule), params,
+            p.actor, p.critic_q, lambda q: p.rule.actor_reference(p.cfg, q, state.rule), params,
             critic_params, obs, jnp.exp(state.log_alpha), keys.actor),
         state.actor_params, state.actor_opt, p.all_mean)
     if p.cfg.alpha_sample == "own":
@@ -329,7 +342,7 @@ def bootstrap_target(p: Parts, state: LearnerState, batch: Batch, keys: UpdateKe
     discount = p.cfg.gamma * (1.0 - batch.terminated)
     next_action, next_log_prob = sample_action(p.actor, state.actor_params, batch.next_obs, keys.next)
     base = batch.reward - discount * jnp.exp(state.log_alpha) * next_log_prob
-    q_next = p.critic.apply(state.target_params, batch.next_obs, next_action)
+    q_next = p.critic_q(state.target_params, batch.next_obs, next_action)
     q_bar = p.rule.target_reference(p.cfg, q_next, state.rule, keys.subset)
     y = jax.lax.stop_gradient(bootstrap(base, discount, q_bar))
     return Target(y, jax.lax.stop_gradient(base), discount, next_action, jax.lax.stop_gradient(q_next))

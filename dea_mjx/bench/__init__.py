@@ -25,7 +25,7 @@ from dea_mjx.bench.kernels import profile
 from dea_mjx.bench.measure import device_info, interleaved, with_rates
 from dea_mjx.bench.rows import (bench_brax_sac, bench_compile, bench_env_only, bench_faithful,
                                 bench_loop, bench_massive, compared_rows, faithful_call,
-                                markdown, massive_call, sbx_call)
+                                markdown, massive_call, passes_rows, sbx_call)
 from dea_mjx.config import FACTS
 from dea_mjx.io import write_json
 from dea_mjx.networks import MATMUL_DTYPES
@@ -273,6 +273,22 @@ def mode_adam(args, s: Sizes, emit) -> None:
     side_by_side(args, s, emit, "adam_layout", layouts, layouts, "leaves_over_flat")
 
 
+def mode_kernel(args, s: Sizes, emit) -> None:
+    """``critic_kernel=xla`` beside ``fused``, interleaved: the passes that differentiate no
+    critic parameter as XLA's matmuls or one Pallas kernel each; the faithful N = 10, UTD 20
+    update at 1 and 10 seeds (the massive preset's LayerNorm critics have no kernels)."""
+    side_by_side(args, s, emit, "critic_kernel", ("xla", "fused"), (), "fused_over_xla")
+
+
+def mode_passes(args, s: Sizes, emit) -> None:
+    """The critic passes alone, XLA's beside the kernels' at each tile (``FUSED_TILES``), 10
+    seeds (``--quick``: 2 seeds, two tiles) at the faithful sizes."""
+    if s.quick:
+        emit(*passes_rows(2, 3, passes=2, tiles=((16, 64, 4), (64, 64, 8))))
+    else:
+        emit(*passes_rows(10, max(s.repeats, 7)))
+
+
 # The options that change the numbers, each with a learning comparison in docs/results.md
 # (``--modes options`` times them alone and together): DEA's κ steps on the critics from before
 # this update's critic step (two ensemble passes fewer), and bfloat16 matmul operands.
@@ -390,6 +406,7 @@ MODES: dict[str, Callable] = {
     "dtype": mode_dtype, "loop": mode_loop, "faithful": mode_faithful, "profile": mode_profile,
     "launches": mode_launches, "unroll": mode_unroll, "kappa": mode_kappa, "batched": mode_batched,
     "adam": mode_adam, "options": mode_options, "ours": mode_ours, "flags": mode_flags,
+    "kernel": mode_kernel, "passes": mode_passes,
 }
 
 

@@ -314,7 +314,8 @@ def gflop(row: dict) -> str:
 
 def markdown(results: list[dict]) -> str:
     counted = [r for r in results if r["kind"] == "launches"]
-    results = [r for r in results if r["kind"] not in ("launches", "flags", "flags_summary")]
+    passes = [r for r in results if r["kind"] == "passes" and "error" not in r]
+    results = [r for r in results if r["kind"] not in ("launches", "flags", "flags_summary", "passes")]
     lines = ["| kind | mode | env | envs | N | U | seeds | env-steps/s per seed | updates/s per seed "
              "| updates/s total | compile s | peak MiB |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -334,6 +335,11 @@ def markdown(results: list[dict]) -> str:
             f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "-",
             f"{ups:,.0f}" if ups else "-", f"{total:,.0f}" if total else "-",
             r.get("compile_s", r.get("compile_ahead_s", 0.0)), f"{peak / 2**20:,.0f}" if peak else "-"))
+    if passes:
+        lines += ["", "| pass | critic_kernel | rows, chunk, warps | seeds | µs per pass | over XLA |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['pass']} | {r['critic_kernel']} | {', '.join(str(r[k]) for k in ('rows', 'chunk', 'warps') if k in r) or '-'} "
+                  f"| {r['seeds']} | {r['us_per_pass']:,.1f} | {r['over_xla']:.2f} |" for r in passes]
     profiles = [r for r in results if r.get("mode") == "profile"]
     if profiles:
         lines += ["", "| kind | env | envs | N | U | seeds | wall µs per update | busy µs per update "
@@ -346,3 +352,66 @@ def markdown(results: list[dict]) -> str:
                          f"{r['wall_us_per_update']:,.0f} | {r['busy_us_per_update']:,.0f} | "
                          f"{r['busy_share']:.2f} | {r['kernels_per_update']:.0f} | {top} |")
     return "\n".join(lines)
+
+
+# The kernels' tiles the ``passes`` rows time, (rows, chunk, warps) (``dea_mjx/fused.py``).
+FUSED_TILES = ((32, 64, 4), (64, 64, 4), (64, 64, 8), (64, 128, 8), (128, 64, 8), (128, 32, 8))
+
+
+def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, tiles=FUSED_TILES) -> list[dict]:
+    """The critic passes of ``critic_kernel`` alone, at the faithful sizes (N = 10, Hopper's
+    input, ``seeds`` vmapped): ``passes`` forward passes (``forward``) and forward-and-input-
+    gradient passes (``actor``: ∂ΣQ/∂a) per call, by XLA (the critics' form of an update) and by
+    the kernels at each tile, interleaved. ``over_xla`` is the row's passes/s over XLA's."""
+    from dea_mjx import fused
+    from dea_mjx.config import load_config
+    from dea_mjx.learner import networks
+
+    cfg = load_config(["env=Hopper-v5", "ensemble_size=10"])
+    _, critic = networks(cfg, 3)
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    params = jax.vmap(lambda k: critic.init(k, jnp.zeros((1, 11)), jnp.zeros((1, 3))))(
+        jax.random.split(keys[0], seeds))
+    obs = jax.random.normal(keys[1], (passes, seeds, batch, 11))
+    action = jnp.tanh(jax.random.normal(keys[2], (passes, seeds, batch, 3)))
+
+    def forms():
+        yield "xla", {}, critic.apply
+        for rows, chunk, warps in tiles:
+            yield "fused", {"rows": rows, "chunk": chunk, "warps": warps}, partial(
+                lambda p, o, a, **tile: fused.ensemble_q(fused.layers_of(p), jnp.concatenate([o, a], -1),
+                                                         "float32", **tile), **{"rows": rows, "chunk": chunk,
+                                                                                  "warps": warps})
+
+    def program(q, pass_kind):
+        def one(p, o, a):
+            if pass_kind == "forward":
+                return jnp.sum(q(p, o, a))
+            return jnp.sum(jax.grad(lambda act: jnp.sum(q(p, o, act)))(a))
+        per_seed = jax.vmap(one)  # the seeds, as training maps them
+        return jax.jit(lambda p, o, a: jax.lax.map(lambda xs: per_seed(p, *xs), (o, a)))
+
+    rows, callers = [], []
+    for pass_kind in ("forward", "actor"):
+        for kernel, tile, q in forms():
+            fn = program(q, pass_kind)
+            try:
+                start = time.perf_counter()
+                jax.block_until_ready(fn(params, obs, action))
+                compile_s = time.perf_counter() - start
+            except Exception as err:  # a tile the GPU's compiler refuses: the row says so
+                rows.append({"kind": "passes", "pass": pass_kind, "critic_kernel": kernel, **tile, "seeds": seeds,
+                             "error": f"{type(err).__name__}: {str(err)[:300]}"})
+                continue
+            callers.append((lambda fn=fn: jax.block_until_ready(fn(params, obs, action)),
+                            {"kind": "passes", "pass": pass_kind, "critic_kernel": kernel, **tile, "seeds": seeds,
+                             "batch_size": batch, "ensemble_size": 10, "compile_s": compile_s}))
+    timings = interleaved([call for call, _ in callers], repeats)
+    for (_, row), (first, times) in zip(callers, timings):
+        median = statistics.median(times)
+        rows.append(row | {"us_per_pass": median / passes * 1e6, "passes_per_s": passes / median})
+    for row in rows:
+        xla = [r for r in rows if r["pass"] == row["pass"] and r["critic_kernel"] == "xla" and "error" not in r]
+        if xla and "error" not in row:
+            row["over_xla"] = row["passes_per_s"] / xla[0]["passes_per_s"]
+    return rows
