@@ -30,6 +30,8 @@ import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
+from dea_mjx.networks import _bf16_dot
+
 ROWS = 64  # rows of the minibatch per program
 CHUNK = 64  # columns of the second hidden layer per step of a program's loop
 WARPS = 8  # a program's GPU warps (its [ROWS, H] activations sit in their registers)
@@ -70,15 +72,23 @@ def reference_q(layers: Layers, x: jax.Array, matmul_dtype: str = "float32") -> 
     dot = functools.partial(_dot, dtype=matmul_dtype)
     h1 = jax.nn.relu(jax.vmap(lambda w: dot(x, w))(layers.w1) + layers.b1[:, None])
     h2 = jax.nn.relu(jax.vmap(dot)(h1, layers.w2) + layers.b2[:, None])
-    return jnp.einsum("nbh,nh->nb", h2, layers.w3) + layers.b3[:, None]
+    return jnp.einsum("nbh,nh->nb", _operand(h2, matmul_dtype), _operand(layers.w3, matmul_dtype)) + layers.b3[:, None]
 
 
 def _dot(a: jax.Array, b: jax.Array, dtype: str = "float32", transpose_b: bool = False) -> jax.Array:
-    """``a @ b`` (or ``a @ bᵀ``) of 2-D arrays, float32 result, on ``dtype`` operands."""
+    """``a @ b`` (or ``a @ bᵀ``) of 2-D arrays, float32 result, on ``dtype`` operands (bfloat16
+    as the networks' matmuls take them)."""
+    contracted = ((1,), (1 if transpose_b else 0,))
     if dtype == "bfloat16":
-        a, b = a.astype(jnp.bfloat16), b.astype(jnp.bfloat16)
-    dims = (((1,), (1 if transpose_b else 0,)), ((), ()))
-    return jax.lax.dot_general(a, b, dims, preferred_element_type=jnp.float32)
+        return _bf16_dot(a, b, *contracted)
+    return jax.lax.dot_general(a, b, (contracted, ((), ())), preferred_element_type=jnp.float32)
+
+
+def _operand(v: jax.Array, dtype: str) -> jax.Array:
+    """v as an operand of the output layer's product, which the kernels do as a sum of products
+    (a one-column matmul): rounded to bfloat16 where the matmuls take bfloat16 (each product of
+    two is exact in float32, as in the networks' bfloat16 matmul of that layer)."""
+    return v.astype(jnp.bfloat16).astype(jnp.float32) if dtype == "bfloat16" else v
 
 
 def _forward_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, q_ref, *, chunk: int, dtype: str):
@@ -89,7 +99,7 @@ def _forward_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, q_ref, *, chu
     def step(j, q):
         cols = pl.ds(pl.multiple_of(j * chunk, chunk), chunk)
         h2 = jax.nn.relu(_dot(h1, w2_ref[:, cols], dtype) + b2_ref[cols][None, :])
-        return q + jnp.sum(h2 * w3_ref[cols][None, :], axis=1)
+        return q + jnp.sum(_operand(h2, dtype) * _operand(w3_ref[cols], dtype)[None, :], axis=1)
 
     q_ref[...] = jax.lax.fori_loop(0, w2_ref.shape[1] // chunk, step, jnp.zeros(q_ref.shape, jnp.float32))
 
@@ -100,13 +110,13 @@ def _input_grad_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, g_ref, dx_
     ReLU's derivative is 1 where its input is positive, 0 elsewhere (as JAX's)."""
     z1 = _dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :]
     h1 = jax.nn.relu(z1)
-    g = g_ref[...][:, None]
+    g = _operand(g_ref[...], dtype)[:, None]
 
     def step(j, dh1):
         cols = pl.ds(pl.multiple_of(j * chunk, chunk), chunk)
         w2 = w2_ref[:, cols]
         z2 = _dot(h1, w2, dtype) + b2_ref[cols][None, :]
-        dz2 = jnp.where(z2 > 0, g * w3_ref[cols][None, :], 0.0)
+        dz2 = jnp.where(z2 > 0, g * _operand(w3_ref[cols], dtype)[None, :], 0.0)
         return dh1 + _dot(dz2, w2, dtype, transpose_b=True)
 
     dh1 = jax.lax.fori_loop(0, w2_ref.shape[1] // chunk, step, jnp.zeros(h1.shape, jnp.float32))

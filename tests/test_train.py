@@ -150,6 +150,10 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
     (["profile=cleanrl"], "unknown profile 'cleanrl'; choose one of: none, brax"),
     (["truncation=drop"], "unknown truncation 'drop'; choose one of: bootstrap, mask"),
     (["env=Hopper-v5", "eval_workers=-1"], "eval_workers must be >= 0, got -1"),
+    (["critic_kernel=fused", "critic_layer_norm=true"], "critic_kernel=fused needs critic_layer_norm=false"),
+    (["critic_kernel=fused", "hidden_sizes=[64,64,64]"], "critic_kernel=fused needs two hidden layers"),
+    (["critic_kernel=fused", "hidden_sizes=[256,100]"], "needs hidden widths that are powers of two >= 16"),
+    (["critic_kernel=triton"], "unknown critic_kernel 'triton'; choose one of: xla, fused"),
     (["batch_size=abc"], "bad value for batch_size"),
     (["oops"], "expected key=value"),
 ])

@@ -1,0 +1,103 @@
+"""The critic kernels (``critic_kernel=fused``): the same function as the critics XLA runs, its
+gradients, under the seeds' vmap and in a whole update; and their GPU lowering, which a CPU can
+produce (Pallas emits Triton's IR before any GPU compiler sees it)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import random_batch
+from dea_mjx import fused
+from dea_mjx.config import load_config
+from dea_mjx.learner import make_learner
+from dea_mjx.networks import EnsembleCritic
+
+
+def critic_and_params(n=4, obs=5, act=2, hidden=(32, 64), seed=0):
+    critic = EnsembleCritic(n, hidden)
+    params = critic.init(jax.random.PRNGKey(seed), jnp.zeros((1, obs)), jnp.zeros((1, act)))
+    # away from the initialisation, so that every member and ReLU pattern differs
+    leaves, tree = jax.tree.flatten(params)
+    keys = jax.random.split(jax.random.PRNGKey(seed + 1), len(leaves))
+    return critic, jax.tree.unflatten(tree, [w + 0.1 * jax.random.normal(k, w.shape) for w, k in zip(leaves, keys)])
+
+
+@pytest.mark.parametrize("batch_size, tile", [(37, {}), (64, {"rows": 16, "chunk": 16, "warps": 4})])
+def test_the_kernel_computes_every_members_q_as_the_critic_does(batch_size, tile):
+    critic, params = critic_and_params()
+    rows = random_batch(jax.random.PRNGKey(3), batch_size)
+    x = jnp.concatenate([rows.obs, rows.action], -1)
+    expected = critic.apply(params, rows.obs, rows.action)
+    got = fused.ensemble_q(fused.layers_of(params), x, "float32", **tile)
+    assert got.shape == expected.shape == (4, batch_size)
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(fused.reference_q(fused.layers_of(params), x), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_the_gradients_are_the_critics_in_the_action_and_in_the_parameters():
+    critic, params = critic_and_params()
+    rows = random_batch(jax.random.PRNGKey(4), 48)
+    weights = jax.random.normal(jax.random.PRNGKey(5), (4, 48))  # a cotangent unlike every member's
+
+    def loss(q_fn, p, action):
+        return jnp.sum(weights * jnp.tanh(q_fn(p, rows.obs, action)))
+
+    for argnum in (0, 1):
+        expected = jax.grad(lambda *a: loss(critic.apply, *a), argnum)(params, rows.action)
+        got = jax.grad(lambda *a: loss(fused.critic_q, *a), argnum)(params, rows.action)
+        for e, g in zip(jax.tree.leaves(expected), jax.tree.leaves(got)):
+            np.testing.assert_allclose(g, e, rtol=1e-4, atol=1e-5)
+
+
+def test_bfloat16_operands_match_the_networks_bfloat16_matmuls():
+    critic, params = critic_and_params()
+    bf16 = EnsembleCritic(4, (32, 64), matmul_dtype="bfloat16")
+    rows = random_batch(jax.random.PRNGKey(6), 32)
+    expected = bf16.apply(params, rows.obs, rows.action)
+    got = fused.critic_q(params, rows.obs, rows.action, "bfloat16")
+    np.testing.assert_allclose(got, expected, rtol=1e-4, atol=1e-4)
+    assert float(jnp.max(jnp.abs(got - critic.apply(params, rows.obs, rows.action)))) > 0  # bf16 did round
+
+
+def test_the_kernel_maps_over_seeds():
+    critic, params = critic_and_params()
+    seeds = jax.tree.map(lambda w: jnp.stack([w, 0.5 * w, -w]), params)
+    rows = random_batch(jax.random.PRNGKey(7), 16)
+    got = jax.vmap(fused.critic_q, in_axes=(0, None, None))(seeds, rows.obs, rows.action)
+    for i in range(3):
+        one = jax.tree.map(lambda w: w[i], seeds)
+        np.testing.assert_allclose(got[i], critic.apply(one, rows.obs, rows.action), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("algo", ["dea", "sac"])
+def test_an_update_with_the_kernels_is_the_update_with_xlas_passes(algo):
+    batch = random_batch(jax.random.PRNGKey(8), 32)
+    states = []
+    for kernel in ("xla", "fused"):
+        cfg = load_config([f"algo={algo}", "ensemble_size=4", "hidden_sizes=[32,32]", f"critic_kernel={kernel}"])
+        learner = make_learner(cfg, 5, 2)
+        state, update = learner.init(jax.random.PRNGKey(0)), jax.jit(learner.update)
+        for i in range(3):
+            state, metrics = update(state, batch, jax.random.PRNGKey(10 + i))
+        states.append((state, metrics))
+    (a, ma), (b, mb) = states
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_allclose(y, x, rtol=1e-4, atol=1e-5)
+    assert ma.keys() == mb.keys()
+
+
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_the_kernels_lower_for_a_gpu_on_this_cpu(dtype, monkeypatch):
+    """The actor's pass lowered for CUDA holds both kernels as Triton calls: what Pallas refuses
+    to lower fails here, without a GPU."""
+    monkeypatch.setattr(fused, "interpreted", lambda: False)
+    critic, params = critic_and_params(n=10, obs=11, act=3, hidden=(256, 256))
+    seeds = jax.tree.map(lambda w: jnp.stack([w, w]), params)
+    obs = jnp.zeros((2, 256, 11))
+
+    def actor_pass(action):
+        return jnp.sum(jax.vmap(fused.critic_q, in_axes=(0, 0, 0, None))(seeds, obs, action, dtype))
+
+    text = jax.jit(jax.grad(actor_pass)).trace(jnp.zeros((2, 256, 3))).lower(lowering_platforms=("cuda",)).as_text()
+    assert text.count("__gpu$xla.gpu.triton") == 2
