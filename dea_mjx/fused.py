@@ -108,8 +108,7 @@ def _input_grad_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, g_ref, dx_
                        dtype: str):
     """∂(Σ_b g_b Q(x_b))/∂x_b of one member on one block of rows, the forward rows run again.
     ReLU's derivative is 1 where its input is positive, 0 elsewhere (as JAX's)."""
-    z1 = _dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :]
-    h1 = jax.nn.relu(z1)
+    h1 = jax.nn.relu(_dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :])
     g = _operand(g_ref[...], dtype)[:, None]
 
     def step(j, dh1):
@@ -120,7 +119,7 @@ def _input_grad_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, g_ref, dx_
         return dh1 + _dot(dz2, w2, dtype, transpose_b=True)
 
     dh1 = jax.lax.fori_loop(0, w2_ref.shape[1] // chunk, step, jnp.zeros(h1.shape, jnp.float32))
-    dx_ref[...] = _dot(jnp.where(z1 > 0, dh1, 0.0), w1_ref[...], dtype, transpose_b=True)
+    dx_ref[...] = _dot(jnp.where(h1 > 0, dh1, 0.0), w1_ref[...], dtype, transpose_b=True)  # h1 > 0 iff z1 > 0
 
 
 def _padded(layers: Layers, x: jax.Array, rows: int) -> tuple[Layers, jax.Array]:

@@ -70,6 +70,17 @@ def test_the_kernel_maps_over_seeds():
         np.testing.assert_allclose(got[i], critic.apply(one, rows.obs, rows.action), rtol=1e-5, atol=1e-5)
 
 
+def test_the_actors_pass_computes_no_gradient_of_the_critics_parameters():
+    """The parameters' cotangent (XLA's autodiff, for a caller that asks) is dropped where
+    nothing reads it: the compiled gradient in the action has no matmul of W2's shape."""
+    _, params = critic_and_params(hidden=(32, 64))
+    obs = jnp.zeros((48, 5))
+    in_action = jax.jit(jax.grad(lambda a: jnp.sum(fused.critic_q(params, obs, a))))
+    in_params = jax.jit(jax.grad(lambda p: jnp.sum(fused.critic_q(p, obs, jnp.zeros((48, 2))))))
+    assert "f32[4,32,64]{2,1,0} dot(" in in_params.lower(params).compile().as_text()
+    assert "f32[4,32,64]{2,1,0} dot(" not in in_action.lower(jnp.zeros((48, 2))).compile().as_text()
+
+
 @pytest.mark.parametrize("algo", ["dea", "sac"])
 def test_an_update_with_the_kernels_is_the_update_with_xlas_passes(algo):
     batch = random_batch(jax.random.PRNGKey(8), 32)
