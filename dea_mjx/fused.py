@@ -35,6 +35,7 @@ from dea_mjx.networks import _bf16_dot
 ROWS = 64  # rows of the minibatch per program
 CHUNK = 64  # columns of the second hidden layer per step of a program's loop
 WARPS = 8  # a program's GPU warps (its [ROWS, H] activations sit in their registers)
+STAGES = 1  # loads of the loop's W2 chunks in flight (Triton's software pipelining)
 
 
 class Layers(NamedTuple):
@@ -149,7 +150,8 @@ def interpreted() -> bool:
 
 
 def _call(kernel, layers: Layers, x: jax.Array, out_shape, out_spec, extra=(), extra_specs=(),
-          rows: int = ROWS, chunk: int = CHUNK, warps: int = WARPS, dtype: str = "float32"):
+          rows: int = ROWS, chunk: int = CHUNK, warps: int = WARPS, stages: int = STAGES,
+          dtype: str = "float32"):
     from jax.experimental.pallas import triton as plgpu
 
     members, batch = layers.w1.shape[0], x.shape[0]
@@ -161,22 +163,24 @@ def _call(kernel, layers: Layers, x: jax.Array, out_shape, out_spec, extra=(), e
         in_specs=[*_specs(layers, x, rows), *extra_specs],
         out_specs=out_spec,
         interpret=interpreted(),
-        compiler_params=plgpu.CompilerParams(num_warps=warps, num_stages=1),
+        compiler_params=plgpu.CompilerParams(num_warps=warps, num_stages=stages),
         name=kernel.__name__.strip("_"),
     )(x, *layers[:5], *extra)
 
 
-def _forward(layers: Layers, x: jax.Array, dtype: str, rows: int, chunk: int, warps: int) -> jax.Array:
+def _forward(layers: Layers, x: jax.Array, dtype: str, rows: int, chunk: int, warps: int,
+             stages: int) -> jax.Array:
     batch, members = x.shape[0], layers.w1.shape[0]
     rows = min(rows, max(16, pl.next_power_of_2(batch)))
     padded, xp = _padded(layers, x, rows)
     q = _call(_forward_kernel, padded, xp, jax.ShapeDtypeStruct((members, xp.shape[0]), jnp.float32),
-              pl.BlockSpec((None, rows), lambda n, i: (n, i)), rows=rows, chunk=chunk, warps=warps, dtype=dtype)
+              pl.BlockSpec((None, rows), lambda n, i: (n, i)), rows=rows, chunk=chunk, warps=warps,
+              stages=stages, dtype=dtype)
     return q[:, :batch] + layers.b3[:, None]
 
 
 def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, rows: int, chunk: int,
-                warps: int) -> jax.Array:
+                warps: int, stages: int) -> jax.Array:
     (batch, features), members = x.shape, layers.w1.shape[0]
     rows = min(rows, max(16, pl.next_power_of_2(batch)))
     padded, xp = _padded(layers, x, rows)
@@ -184,25 +188,25 @@ def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, rows: in
     dx = _call(_input_grad_kernel, padded, xp, jax.ShapeDtypeStruct((members,) + xp.shape, jnp.float32),
                pl.BlockSpec((None, rows, xp.shape[1]), lambda n, i: (n, i, 0)), extra=(gp,),
                extra_specs=[pl.BlockSpec((None, rows), lambda n, i: (n, i))], rows=rows, chunk=chunk,
-               warps=warps, dtype=dtype)
+               warps=warps, stages=stages, dtype=dtype)
     return jnp.sum(dx, axis=0)[:batch, :features]  # x is every member's input: their parts add
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4, 5))
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4, 5, 6))
 def ensemble_q(layers: Layers, x: jax.Array, dtype: str = "float32", rows: int = ROWS, chunk: int = CHUNK,
-               warps: int = WARPS) -> jax.Array:
+               warps: int = WARPS, stages: int = STAGES) -> jax.Array:
     """Every member's Q on the shared input x ``[B, K]``: ``[N, B]``, as ``reference_q``."""
-    return _forward(layers, x, dtype, rows, chunk, warps)
+    return _forward(layers, x, dtype, rows, chunk, warps, stages)
 
 
-def _ensemble_q_fwd(layers, x, dtype, rows, chunk, warps):
-    return _forward(layers, x, dtype, rows, chunk, warps), (layers, x)
+def _ensemble_q_fwd(layers, x, dtype, rows, chunk, warps, stages):
+    return _forward(layers, x, dtype, rows, chunk, warps, stages), (layers, x)
 
 
-def _ensemble_q_bwd(dtype, rows, chunk, warps, residuals, g):
+def _ensemble_q_bwd(dtype, rows, chunk, warps, stages, residuals, g):
     layers, x = residuals
     _, vjp = jax.vjp(lambda ls: reference_q(ls, x, dtype), layers)  # dropped by XLA where unread
-    return vjp(g)[0], _input_grad(layers, x, g, dtype, rows, chunk, warps)
+    return vjp(g)[0], _input_grad(layers, x, g, dtype, rows, chunk, warps, stages)
 
 
 ensemble_q.defvjp(_ensemble_q_fwd, _ensemble_q_bwd)

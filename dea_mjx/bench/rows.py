@@ -336,9 +336,10 @@ def markdown(results: list[dict]) -> str:
             f"{ups:,.0f}" if ups else "-", f"{total:,.0f}" if total else "-",
             r.get("compile_s", r.get("compile_ahead_s", 0.0)), f"{peak / 2**20:,.0f}" if peak else "-"))
     if passes:
-        lines += ["", "| pass | critic_kernel | rows, chunk, warps | seeds | µs per pass | over XLA |",
-                  "|---|---|---|---|---|---|"]
-        lines += [f"| {r['pass']} | {r['critic_kernel']} | {', '.join(str(r[k]) for k in ('rows', 'chunk', 'warps') if k in r) or '-'} "
+        lines += ["", "| pass | matmuls | critic_kernel | rows, chunk, warps, stages | seeds | µs per pass | over XLA |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['pass']} | {r['matmul_dtype']} | {r['critic_kernel']} | "
+                  f"{', '.join(str(r[k]) for k in ('rows', 'chunk', 'warps', 'stages') if k in r) or '-'} "
                   f"| {r['seeds']} | {r['us_per_pass']:,.1f} | {r['over_xla']:.2f} |" for r in passes]
     profiles = [r for r in results if r.get("mode") == "profile"]
     if profiles:
@@ -354,34 +355,33 @@ def markdown(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-# The kernels' tiles the ``passes`` rows time, (rows, chunk, warps) (``dea_mjx/fused.py``).
-FUSED_TILES = ((32, 64, 4), (64, 64, 4), (64, 64, 8), (64, 128, 8), (128, 64, 8), (128, 32, 8))
+# The kernels' tiles the ``passes`` rows time, (rows, chunk, warps, stages) (``dea_mjx/fused.py``).
+FUSED_TILES = ((32, 64, 4, 1), (32, 64, 4, 3), (64, 64, 4, 2), (64, 64, 4, 3), (64, 32, 4, 3),
+               (128, 64, 8, 2), (128, 64, 8, 3), (128, 32, 8, 3), (128, 128, 8, 2))
 
 
-def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, tiles=FUSED_TILES) -> list[dict]:
+def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, tiles=FUSED_TILES,
+                dtypes=("float32", "bfloat16")) -> list[dict]:
     """The critic passes of ``critic_kernel`` alone, at the faithful sizes (N = 10, Hopper's
     input, ``seeds`` vmapped): ``passes`` forward passes (``forward``) and forward-and-input-
     gradient passes (``actor``: ∂ΣQ/∂a) per call, by XLA (the critics' form of an update) and by
-    the kernels at each tile, interleaved. ``over_xla`` is the row's passes/s over XLA's."""
+    the kernels at each tile, on each matmul dtype, interleaved. ``over_xla`` is the row's
+    passes/s over XLA's on the same dtype."""
     from dea_mjx import fused
     from dea_mjx.config import load_config
     from dea_mjx.learner import networks
 
-    cfg = load_config(["env=Hopper-v5", "ensemble_size=10"])
-    _, critic = networks(cfg, 3)
     keys = jax.random.split(jax.random.PRNGKey(0), 4)
-    params = jax.vmap(lambda k: critic.init(k, jnp.zeros((1, 11)), jnp.zeros((1, 3))))(
-        jax.random.split(keys[0], seeds))
     obs = jax.random.normal(keys[1], (passes, seeds, batch, 11))
     action = jnp.tanh(jax.random.normal(keys[2], (passes, seeds, batch, 3)))
 
-    def forms():
+    def forms(dtype):
+        _, critic = networks(load_config(["env=Hopper-v5", "ensemble_size=10", f"matmul_dtype={dtype}"]), 3)
         yield "xla", {}, critic.apply
-        for rows, chunk, warps in tiles:
-            yield "fused", {"rows": rows, "chunk": chunk, "warps": warps}, partial(
-                lambda p, o, a, **tile: fused.ensemble_q(fused.layers_of(p), jnp.concatenate([o, a], -1),
-                                                         "float32", **tile), **{"rows": rows, "chunk": chunk,
-                                                                                  "warps": warps})
+        for rows, chunk, warps, stages in tiles:
+            tile = {"rows": rows, "chunk": chunk, "warps": warps, "stages": stages}
+            yield "fused", tile, partial(lambda p, o, a, tile: fused.ensemble_q(
+                fused.layers_of(p), jnp.concatenate([o, a], -1), dtype, **tile), tile=tile)
 
     def program(q, pass_kind):
         def one(p, o, a):
@@ -391,27 +391,32 @@ def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, ti
         per_seed = jax.vmap(one)  # the seeds, as training maps them
         return jax.jit(lambda p, o, a: jax.lax.map(lambda xs: per_seed(p, *xs), (o, a)))
 
+    _, critic = networks(load_config(["env=Hopper-v5", "ensemble_size=10"]), 3)
+    params = jax.vmap(lambda k: critic.init(k, jnp.zeros((1, 11)), jnp.zeros((1, 3))))(
+        jax.random.split(keys[0], seeds))
     rows, callers = [], []
-    for pass_kind in ("forward", "actor"):
-        for kernel, tile, q in forms():
-            fn = program(q, pass_kind)
-            try:
-                start = time.perf_counter()
-                jax.block_until_ready(fn(params, obs, action))
-                compile_s = time.perf_counter() - start
-            except Exception as err:  # a tile the GPU's compiler refuses: the row says so
-                rows.append({"kind": "passes", "pass": pass_kind, "critic_kernel": kernel, **tile, "seeds": seeds,
-                             "error": f"{type(err).__name__}: {str(err)[:300]}"})
-                continue
-            callers.append((lambda fn=fn: jax.block_until_ready(fn(params, obs, action)),
-                            {"kind": "passes", "pass": pass_kind, "critic_kernel": kernel, **tile, "seeds": seeds,
-                             "batch_size": batch, "ensemble_size": 10, "compile_s": compile_s}))
+    for dtype in dtypes:
+        for pass_kind in ("forward", "actor"):
+            for kernel, tile, q in forms(dtype):
+                about = {"kind": "passes", "pass": pass_kind, "matmul_dtype": dtype, "critic_kernel": kernel,
+                         **tile, "seeds": seeds, "batch_size": batch, "ensemble_size": 10}
+                fn = program(q, pass_kind)
+                try:
+                    start = time.perf_counter()
+                    jax.block_until_ready(fn(params, obs, action))
+                    compile_s = time.perf_counter() - start
+                except Exception as err:  # a tile the GPU's compiler refuses: the row says so
+                    rows.append(about | {"error": f"{type(err).__name__}: {str(err)[:300]}"})
+                    continue
+                callers.append((lambda fn=fn: jax.block_until_ready(fn(params, obs, action)),
+                                about | {"compile_s": compile_s}))
     timings = interleaved([call for call, _ in callers], repeats)
     for (_, row), (first, times) in zip(callers, timings):
         median = statistics.median(times)
         rows.append(row | {"us_per_pass": median / passes * 1e6, "passes_per_s": passes / median})
     for row in rows:
-        xla = [r for r in rows if r["pass"] == row["pass"] and r["critic_kernel"] == "xla" and "error" not in r]
+        xla = [r for r in rows if (r["pass"], r["matmul_dtype"]) == (row["pass"], row["matmul_dtype"])
+               and r["critic_kernel"] == "xla" and "error" not in r]
         if xla and "error" not in row:
             row["over_xla"] = row["passes_per_s"] / xla[0]["passes_per_s"]
     return rows
