@@ -36,6 +36,7 @@ ROWS = 64  # rows of the minibatch per program
 CHUNK = 64  # columns of the second hidden layer per step of a program's loop
 WARPS = 8  # a program's GPU warps (its [ROWS, H] activations sit in their registers)
 STAGES = 1  # loads of the loop's W2 chunks in flight (Triton's software pipelining)
+COLUMNS = 0  # columns of the second hidden layer per program (0: all); their sums add outside
 
 
 class Layers(NamedTuple):
@@ -93,8 +94,8 @@ def _operand(v: jax.Array, dtype: str) -> jax.Array:
 
 
 def _forward_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, q_ref, *, chunk: int, dtype: str):
-    """Q of one member on one block of rows, less b3 (added outside): the second hidden layer in
-    column chunks, each folded into the output layer's sum at once."""
+    """Q of one member on one block of rows, less b3 (added outside), from the program's columns
+    of the second hidden layer, in chunks, each folded into the output layer's sum at once."""
     h1 = jax.nn.relu(_dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :])
 
     def step(j, q):
@@ -107,8 +108,9 @@ def _forward_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, q_ref, *, chu
 
 def _input_grad_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, g_ref, dx_ref, *, chunk: int,
                        dtype: str):
-    """∂(Σ_b g_b Q(x_b))/∂x_b of one member on one block of rows, the forward rows run again.
-    ReLU's derivative is 1 where its input is positive, 0 elsewhere (as JAX's)."""
+    """∂(Σ_b g_b Q(x_b))/∂x_b of one member on one block of rows through the program's columns
+    of the second hidden layer (linear in them: the columns' parts add), the forward rows run
+    again. ReLU's derivative is 1 where its input is positive, 0 elsewhere (as JAX's)."""
     h1 = jax.nn.relu(_dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :])
     g = _operand(g_ref[...], dtype)[:, None]
 
@@ -133,15 +135,15 @@ def _padded(layers: Layers, x: jax.Array, rows: int) -> tuple[Layers, jax.Array]
     return layers._replace(w1=jnp.pad(layers.w1, ((0, 0), (0, k - features), (0, 0)))), x
 
 
-def _specs(layers: Layers, x: jax.Array, rows: int) -> list:
-    """Each operand's block for program (member n, row block i)."""
-    (_, k, h1), h2 = layers.w1.shape, layers.w2.shape[2]
-    return [pl.BlockSpec((rows, k), lambda n, i: (i, 0)),
-            pl.BlockSpec((None, k, h1), lambda n, i: (n, 0, 0)),
-            pl.BlockSpec((None, h1), lambda n, i: (n, 0)),
-            pl.BlockSpec((None, h1, h2), lambda n, i: (n, 0, 0)),
-            pl.BlockSpec((None, h2), lambda n, i: (n, 0)),
-            pl.BlockSpec((None, h2), lambda n, i: (n, 0))]
+def _specs(layers: Layers, x: jax.Array, rows: int, columns: int) -> list:
+    """Each operand's block for program (member n, row block i, column block j)."""
+    _, k, h1 = layers.w1.shape
+    return [pl.BlockSpec((rows, k), lambda n, i, j: (i, 0)),
+            pl.BlockSpec((None, k, h1), lambda n, i, j: (n, 0, 0)),
+            pl.BlockSpec((None, h1), lambda n, i, j: (n, 0)),
+            pl.BlockSpec((None, h1, columns), lambda n, i, j: (n, 0, j)),
+            pl.BlockSpec((None, columns), lambda n, i, j: (n, j)),
+            pl.BlockSpec((None, columns), lambda n, i, j: (n, j))]
 
 
 def interpreted() -> bool:
@@ -149,64 +151,76 @@ def interpreted() -> bool:
     return jax.default_backend() == "cpu"
 
 
-def _call(kernel, layers: Layers, x: jax.Array, out_shape, out_spec, extra=(), extra_specs=(),
-          rows: int = ROWS, chunk: int = CHUNK, warps: int = WARPS, stages: int = STAGES,
-          dtype: str = "float32"):
+class Tile(NamedTuple):
+    """How the kernels split the work: rows per program, the loop's chunk of columns, the
+    program's warps and pipeline stages, and its columns of the second hidden layer (0: all)."""
+
+    rows: int = ROWS
+    chunk: int = CHUNK
+    warps: int = WARPS
+    stages: int = STAGES
+    columns: int = COLUMNS
+
+    def fitted(self, batch: int, width: int) -> "Tile":
+        """This tile within a minibatch of ``batch`` rows and a second layer ``width`` wide."""
+        columns = min(self.columns or width, width)
+        return self._replace(rows=min(self.rows, max(16, pl.next_power_of_2(batch))), columns=columns,
+                             chunk=min(self.chunk, columns))
+
+
+def _call(kernel, layers: Layers, x: jax.Array, out_shape, out_spec, tile: Tile, dtype: str, extra=(),
+          extra_specs=()):
     from jax.experimental.pallas import triton as plgpu
 
     members, batch = layers.w1.shape[0], x.shape[0]
-    chunk = min(chunk, layers.w2.shape[2])
     return pl.pallas_call(
-        functools.partial(kernel, chunk=chunk, dtype=dtype),
+        functools.partial(kernel, chunk=tile.chunk, dtype=dtype),
         out_shape=out_shape,
-        grid=(members, batch // rows),
-        in_specs=[*_specs(layers, x, rows), *extra_specs],
+        grid=(members, batch // tile.rows, layers.w2.shape[2] // tile.columns),
+        in_specs=[*_specs(layers, x, tile.rows, tile.columns), *extra_specs],
         out_specs=out_spec,
         interpret=interpreted(),
-        compiler_params=plgpu.CompilerParams(num_warps=warps, num_stages=stages),
+        compiler_params=plgpu.CompilerParams(num_warps=tile.warps, num_stages=tile.stages),
         name=kernel.__name__.strip("_"),
     )(x, *layers[:5], *extra)
 
 
-def _forward(layers: Layers, x: jax.Array, dtype: str, rows: int, chunk: int, warps: int,
-             stages: int) -> jax.Array:
+def _forward(layers: Layers, x: jax.Array, dtype: str, tile: Tile) -> jax.Array:
     batch, members = x.shape[0], layers.w1.shape[0]
-    rows = min(rows, max(16, pl.next_power_of_2(batch)))
-    padded, xp = _padded(layers, x, rows)
-    q = _call(_forward_kernel, padded, xp, jax.ShapeDtypeStruct((members, xp.shape[0]), jnp.float32),
-              pl.BlockSpec((None, rows), lambda n, i: (n, i)), rows=rows, chunk=chunk, warps=warps,
-              stages=stages, dtype=dtype)
-    return q[:, :batch] + layers.b3[:, None]
+    tile = tile.fitted(batch, layers.w2.shape[2])
+    padded, xp = _padded(layers, x, tile.rows)
+    parts = layers.w2.shape[2] // tile.columns
+    q = _call(_forward_kernel, padded, xp, jax.ShapeDtypeStruct((members, parts, xp.shape[0]), jnp.float32),
+              pl.BlockSpec((None, None, tile.rows), lambda n, i, j: (n, j, i)), tile, dtype)
+    return jnp.sum(q, axis=1)[:, :batch] + layers.b3[:, None]
 
 
-def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, rows: int, chunk: int,
-                warps: int, stages: int) -> jax.Array:
+def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, tile: Tile) -> jax.Array:
     (batch, features), members = x.shape, layers.w1.shape[0]
-    rows = min(rows, max(16, pl.next_power_of_2(batch)))
-    padded, xp = _padded(layers, x, rows)
+    tile = tile.fitted(batch, layers.w2.shape[2])
+    padded, xp = _padded(layers, x, tile.rows)
+    parts = layers.w2.shape[2] // tile.columns
     gp = jnp.pad(g, ((0, 0), (0, xp.shape[0] - batch)))
-    dx = _call(_input_grad_kernel, padded, xp, jax.ShapeDtypeStruct((members,) + xp.shape, jnp.float32),
-               pl.BlockSpec((None, rows, xp.shape[1]), lambda n, i: (n, i, 0)), extra=(gp,),
-               extra_specs=[pl.BlockSpec((None, rows), lambda n, i: (n, i))], rows=rows, chunk=chunk,
-               warps=warps, stages=stages, dtype=dtype)
-    return jnp.sum(dx, axis=0)[:batch, :features]  # x is every member's input: their parts add
+    dx = _call(_input_grad_kernel, padded, xp, jax.ShapeDtypeStruct((members, parts) + xp.shape, jnp.float32),
+               pl.BlockSpec((None, None, tile.rows, xp.shape[1]), lambda n, i, j: (n, j, i, 0)), tile, dtype,
+               extra=(gp,), extra_specs=[pl.BlockSpec((None, tile.rows), lambda n, i, j: (n, i))])
+    return jnp.sum(dx, axis=(0, 1))[:batch, :features]  # x is every member's input: their parts add
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4, 5, 6))
-def ensemble_q(layers: Layers, x: jax.Array, dtype: str = "float32", rows: int = ROWS, chunk: int = CHUNK,
-               warps: int = WARPS, stages: int = STAGES) -> jax.Array:
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3))
+def ensemble_q(layers: Layers, x: jax.Array, dtype: str = "float32", tile: Tile = Tile()) -> jax.Array:
     """Every member's Q on the shared input x ``[B, K]``: ``[N, B]``, as ``reference_q``."""
-    return _forward(layers, x, dtype, rows, chunk, warps, stages)
+    return _forward(layers, x, dtype, tile)
 
 
-def _ensemble_q_fwd(layers, x, dtype, rows, chunk, warps, stages):
-    return _forward(layers, x, dtype, rows, chunk, warps, stages), (layers, x)
+def _ensemble_q_fwd(layers, x, dtype, tile):
+    return _forward(layers, x, dtype, tile), (layers, x)
 
 
-def _ensemble_q_bwd(dtype, rows, chunk, warps, stages, residuals, g):
+def _ensemble_q_bwd(dtype, tile, residuals, g):
     layers, x = residuals
     _, vjp = jax.vjp(lambda ls: reference_q(ls, x, dtype), layers)  # dropped by XLA where unread
-    return vjp(g)[0], _input_grad(layers, x, g, dtype, rows, chunk, warps, stages)
+    return vjp(g)[0], _input_grad(layers, x, g, dtype, tile)
 
 
 ensemble_q.defvjp(_ensemble_q_fwd, _ensemble_q_bwd)

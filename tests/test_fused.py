@@ -23,13 +23,14 @@ def critic_and_params(n=4, obs=5, act=2, hidden=(32, 64), seed=0):
     return critic, jax.tree.unflatten(tree, [w + 0.1 * jax.random.normal(k, w.shape) for w, k in zip(leaves, keys)])
 
 
-@pytest.mark.parametrize("batch_size, tile", [(37, {}), (64, {"rows": 16, "chunk": 16, "warps": 4})])
+@pytest.mark.parametrize("batch_size, tile", [(37, fused.Tile()), (64, fused.Tile(rows=16, chunk=16, warps=4)),
+                                              (40, fused.Tile(rows=16, chunk=16, columns=32))])
 def test_the_kernel_computes_every_members_q_as_the_critic_does(batch_size, tile):
     critic, params = critic_and_params()
     rows = random_batch(jax.random.PRNGKey(3), batch_size)
     x = jnp.concatenate([rows.obs, rows.action], -1)
     expected = critic.apply(params, rows.obs, rows.action)
-    got = fused.ensemble_q(fused.layers_of(params), x, "float32", **tile)
+    got = fused.ensemble_q(fused.layers_of(params), x, "float32", tile)
     assert got.shape == expected.shape == (4, batch_size)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(fused.reference_q(fused.layers_of(params), x), expected, rtol=1e-5, atol=1e-5)
@@ -43,11 +44,16 @@ def test_the_gradients_are_the_critics_in_the_action_and_in_the_parameters():
     def loss(q_fn, p, action):
         return jnp.sum(weights * jnp.tanh(q_fn(p, rows.obs, action)))
 
-    for argnum in (0, 1):
-        expected = jax.grad(lambda *a: loss(critic.apply, *a), argnum)(params, rows.action)
-        got = jax.grad(lambda *a: loss(fused.critic_q, *a), argnum)(params, rows.action)
-        for e, g in zip(jax.tree.leaves(expected), jax.tree.leaves(got)):
-            np.testing.assert_allclose(g, e, rtol=1e-4, atol=1e-5)
+    def split(p, obs, action):  # the second layer's columns in two programs' parts
+        return fused.ensemble_q(fused.layers_of(p), jnp.concatenate([obs, action], -1), "float32",
+                                fused.Tile(rows=16, chunk=16, columns=32))
+
+    for q_fn in (fused.critic_q, split):
+        for argnum in (0, 1):
+            expected = jax.grad(lambda *a: loss(critic.apply, *a), argnum)(params, rows.action)
+            got = jax.grad(lambda *a: loss(q_fn, *a), argnum)(params, rows.action)
+            for e, g in zip(jax.tree.leaves(expected), jax.tree.leaves(got)):
+                np.testing.assert_allclose(g, e, rtol=1e-4, atol=1e-5)
 
 
 def test_bfloat16_operands_match_the_networks_bfloat16_matmuls():

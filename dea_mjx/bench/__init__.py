@@ -284,7 +284,7 @@ def mode_passes(args, s: Sizes, emit) -> None:
     """The critic passes alone, XLA's beside the kernels' at each tile (``FUSED_TILES``), 10
     seeds (``--quick``: 2 seeds, two tiles) at the faithful sizes."""
     if s.quick:
-        emit(*passes_rows(2, 3, passes=2, tiles=((16, 64, 4, 1), (64, 64, 8, 2))))
+        emit(*passes_rows(2, 3, passes=2, tiles=((16, 64, 4, 1, 0), (64, 32, 8, 2, 64))))
     else:
         emit(*passes_rows(10, max(s.repeats, 7)))
 
