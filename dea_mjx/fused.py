@@ -32,10 +32,12 @@ from jax.experimental import pallas as pl
 
 from dea_mjx.networks import _bf16_dot
 
-ROWS = 64  # rows of the minibatch per program
-CHUNK = 64  # columns of the second hidden layer per step of a program's loop
+# The default tile, the fastest of those ``python -m dea_mjx.bench --modes passes`` timed with
+# bfloat16 operands at the faithful sizes (docs/benchmarks.md, the critic kernels).
+ROWS = 128  # rows of the minibatch per program
+CHUNK = 128  # columns of the second hidden layer per step of a program's loop
 WARPS = 8  # a program's GPU warps (its [ROWS, H] activations sit in their registers)
-STAGES = 1  # loads of the loop's W2 chunks in flight (Triton's software pipelining)
+STAGES = 2  # loads of the loop's W2 chunks in flight (Triton's software pipelining)
 COLUMNS = 0  # columns of the second hidden layer per program (0: all); their sums add outside
 
 
