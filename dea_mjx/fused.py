@@ -32,8 +32,9 @@ from jax.experimental import pallas as pl
 
 from dea_mjx.networks import _bf16_dot
 
-# The default tile, the fastest of those ``python -m dea_mjx.bench --modes passes`` timed with
-# bfloat16 operands at the faithful sizes (docs/benchmarks.md, the critic kernels).
+# The default tiles, the fastest of those ``python -m dea_mjx.bench --modes passes`` timed at the
+# faithful sizes (docs/benchmarks.md, the critic kernels), one per matmul dtype: with float32
+# operands a 128-column chunk of W2 does not fit a program's shared memory.
 ROWS = 128  # rows of the minibatch per program
 CHUNK = 128  # columns of the second hidden layer per step of a program's loop
 WARPS = 8  # a program's GPU warps (its [ROWS, H] activations sit in their registers)
@@ -187,9 +188,9 @@ def _call(kernel, layers: Layers, x: jax.Array, out_shape, out_spec, tile: Tile,
     )(x, *layers[:5], *extra)
 
 
-def _forward(layers: Layers, x: jax.Array, dtype: str, tile: Tile) -> jax.Array:
+def _forward(layers: Layers, x: jax.Array, dtype: str, tile: Tile | None) -> jax.Array:
     batch, members = x.shape[0], layers.w1.shape[0]
-    tile = tile.fitted(batch, layers.w2.shape[2])
+    tile = (tile or TILES[dtype]).fitted(batch, layers.w2.shape[2])
     padded, xp = _padded(layers, x, tile.rows)
     parts = layers.w2.shape[2] // tile.columns
     q = _call(_forward_kernel, padded, xp, jax.ShapeDtypeStruct((members, parts, xp.shape[0]), jnp.float32),
@@ -197,9 +198,9 @@ def _forward(layers: Layers, x: jax.Array, dtype: str, tile: Tile) -> jax.Array:
     return jnp.sum(q, axis=1)[:, :batch] + layers.b3[:, None]
 
 
-def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, tile: Tile) -> jax.Array:
+def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, tile: Tile | None) -> jax.Array:
     (batch, features), members = x.shape, layers.w1.shape[0]
-    tile = tile.fitted(batch, layers.w2.shape[2])
+    tile = (tile or TILES[dtype]).fitted(batch, layers.w2.shape[2])
     padded, xp = _padded(layers, x, tile.rows)
     parts = layers.w2.shape[2] // tile.columns
     gp = jnp.pad(g, ((0, 0), (0, xp.shape[0] - batch)))
@@ -209,9 +210,13 @@ def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, tile: Ti
     return jnp.sum(dx, axis=(0, 1))[:batch, :features]  # x is every member's input: their parts add
 
 
+TILES = {"bfloat16": Tile(), "float32": Tile(chunk=64, columns=64)}
+
+
 @functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3))
-def ensemble_q(layers: Layers, x: jax.Array, dtype: str = "float32", tile: Tile = Tile()) -> jax.Array:
-    """Every member's Q on the shared input x ``[B, K]``: ``[N, B]``, as ``reference_q``."""
+def ensemble_q(layers: Layers, x: jax.Array, dtype: str = "float32", tile: Tile | None = None) -> jax.Array:
+    """Every member's Q on the shared input x ``[B, K]``: ``[N, B]``, as ``reference_q``; ``tile``
+    (default: ``TILES[dtype]``) says how the kernels split the work."""
     return _forward(layers, x, dtype, tile)
 
 

@@ -118,3 +118,12 @@ def test_the_kernels_lower_for_a_gpu_on_this_cpu(dtype, monkeypatch):
 
     text = jax.jit(jax.grad(actor_pass)).trace(jnp.zeros((2, 256, 3))).lower(lowering_platforms=("cuda",)).as_text()
     assert text.count("__gpu$xla.gpu.triton") == 2
+
+
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_the_default_tiles_fit_a_programs_shared_memory(dtype):
+    """The pipelined chunks of W2 a program holds (``stages`` of ``[H1, chunk]``, at the width the
+    paper's critics have) within the 227 KiB an H100's or H200's block may use: a 128-column
+    float32 chunk at 2 stages asked for 256 KiB there and did not compile."""
+    tile = fused.TILES[dtype]
+    assert 256 * tile.chunk * jnp.dtype(dtype).itemsize * tile.stages <= 227 * 1024
