@@ -89,6 +89,38 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
     assert "pre_update_over_updated" in rows[1] and "pre_update_over_updated" not in rows[0]
 
 
+def test_the_kernel_mode_times_xlas_passes_beside_the_kernels(monkeypatch):
+    """``--modes kernel``: the faithful update with ``critic_kernel`` xla, then fused, with the
+    ``--set`` settings; no massive rows (the preset's LayerNorm critics have no kernels)."""
+    made = []
+
+    def fake_call(*args, overrides=(), **kwargs):
+        made.append(overrides)
+        return (lambda: None), {"kind": "dea", "seeds": args[4]}
+
+    monkeypatch.setattr(benchmark, "faithful_call", fake_call)
+    rows = []
+    args = benchmark.argparse.Namespace(set=["matmul_dtype=bfloat16"], envs="ant")
+    sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs="ant", parallel="8"))
+    benchmark.mode_kernel(args, sizes, lambda *emitted: rows.extend(emitted))
+    assert made == [("critic_kernel=xla", "matmul_dtype=bfloat16"),
+                    ("critic_kernel=fused", "matmul_dtype=bfloat16")] * 2  # 1 seed, then 2
+    assert [r["critic_kernel"] for r in rows] == ["xla", "fused"] * 2 and "fused_over_xla" in rows[1]
+
+
+def test_the_passes_rows_time_xla_and_each_tile_on_each_dtype():
+    """``--modes passes`` (here at 2 seeds, 2 passes a call): per dtype and pass, XLA's row and
+    one per tile, each with its rate over XLA's on that dtype, and a tile the compiler refuses
+    as a row with its error (on a CPU every tile runs, in the interpreter)."""
+    tiles = ((16, 64, 4, 1, 0), (32, 32, 4, 2, 128))
+    rows = benchmark.passes_rows(2, 1, passes=2, tiles=tiles)
+    assert [(r["matmul_dtype"], r["pass"], r["critic_kernel"], r.get("columns")) for r in rows] == [
+        (dtype, kind, kernel, columns) for dtype in ("float32", "bfloat16") for kind in ("forward", "actor")
+        for kernel, columns in (("xla", None), ("fused", 0), ("fused", 128))]
+    assert all(r["us_per_pass"] > 0 and "error" not in r for r in rows)
+    assert [r["over_xla"] for r in rows if r["critic_kernel"] == "xla"] == [1.0] * 4
+
+
 def test_the_options_mode_times_none_each_option_and_both_in_turn(monkeypatch):
     """``--modes options``: the faithful update with no numerics-changing option, each alone and
     both, timed interleaved, each row naming its options and its rate over the row without."""

@@ -321,14 +321,15 @@ def mode_options(args, s: Sizes, emit) -> None:
 def side_by_side(args, s: Sizes, emit, key: str, faithful: tuple, massive: tuple, ratio: str) -> None:
     """A setting at two values, interleaved (``compared_rows``): the faithful N = 10, UTD 20
     update at the ``faithful`` values, 1 and 10 seeds (``--quick``: 1 and 2), then with
-    ``--envs`` the massive preset's chunk at the ``massive`` values; ``--set`` applies to both."""
+    ``--envs`` the massive preset's chunk at the ``massive`` values (none: no massive rows);
+    ``--set`` applies to both."""
     steps_per_call = 10 if s.quick else 50
     for seeds in (1, 2) if s.quick else (1, 10):
         callers = [faithful_call(11, 3, 10, 20, seeds, steps_per_call, overrides=(f"{key}={value}", *args.set))
                    for value in faithful]
         emit(*with_settings(compared_rows(callers, max(s.repeats, 5), 20 * steps_per_call, key, faithful, ratio),
                             args.set))
-    for name in s.envs if args.envs else []:
+    for name in s.envs if args.envs and massive else []:
         for n in s.parallel:
             iterations = max(s.iters // 4, 2)
             callers = [massive_call(name, n, iterations, ("regime=massive", f"{key}={value}", *args.set))[:2]
