@@ -18,7 +18,10 @@ where nothing reads it.
 
 On a CPU the kernels run in Pallas's interpreter, so that the tests check them there; the
 matmuls keep the precision XLA gives float32 on the platform (TF32 on a recent GPU), and with
-``matmul_dtype=bfloat16`` they take bfloat16 operands, as the networks' do.
+``matmul_dtype=bfloat16`` they take bfloat16 operands, as the networks' do. On a GPU they beat
+XLA's passes only with bfloat16 operands and several vmapped seeds: with float32 operands their
+matmuls run slower than XLA's, and one seed's pass has too few programs to fill the card
+(docs/benchmarks.md, the critic kernels).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
-from dea_mjx.networks import _bf16_dot
+from dea_mjx.networks import bf16_operands_dot
 
 # The default tiles, the fastest of those ``python -m dea_mjx.bench --modes passes`` timed at the
 # faithful sizes (docs/benchmarks.md, the critic kernels), one per matmul dtype: with float32
@@ -85,7 +88,7 @@ def _dot(a: jax.Array, b: jax.Array, dtype: str = "float32", transpose_b: bool =
     as the networks' matmuls take them)."""
     contracted = ((1,), (1 if transpose_b else 0,))
     if dtype == "bfloat16":
-        return _bf16_dot(a, b, *contracted)
+        return bf16_operands_dot(a, b, *contracted)
     return jax.lax.dot_general(a, b, (contracted, ((), ())), preferred_element_type=jnp.float32)
 
 

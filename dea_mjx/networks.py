@@ -27,10 +27,10 @@ def bfloat16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
     """``x @ w`` (x ``[..., in]``, w ``[in, out]``) on bfloat16 operands with float32 accumulation
     and result, in the forward pass and both backward matmuls alike (autodiff alone would run
     the backward ones on float32, the cotangent being float32)."""
-    return _bf16_dot(x, w, (x.ndim - 1,), (0,))
+    return bf16_operands_dot(x, w, (x.ndim - 1,), (0,))
 
 
-def _bf16_dot(a: jax.Array, b: jax.Array, a_axes: tuple[int, ...], b_axes: tuple[int, ...]) -> jax.Array:
+def bf16_operands_dot(a: jax.Array, b: jax.Array, a_axes: tuple[int, ...], b_axes: tuple[int, ...]) -> jax.Array:
     """Contract ``a_axes`` of a with ``b_axes`` of b on bfloat16 operands, float32 result. XLA:CPU
     has no bf16 × bf16 → f32 dot: there the operands are rounded to bf16 and multiplied in
     float32, which gives the same products (a product of two bf16 numbers is exact in f32)."""
@@ -45,9 +45,9 @@ def _bfloat16_matmul_fwd(x, w):
 
 def _bfloat16_matmul_bwd(residuals, g):
     x, w = residuals
-    dx = _bf16_dot(g, w, (g.ndim - 1,), (1,))  # [..., out] · [in, out]ᵀ
+    dx = bf16_operands_dot(g, w, (g.ndim - 1,), (1,))  # [..., out] · [in, out]ᵀ
     leading = tuple(range(x.ndim - 1))
-    dw = _bf16_dot(x, g, leading, leading)  # Σ over the leading axes of x ⊗ g
+    dw = bf16_operands_dot(x, g, leading, leading)  # Σ over the leading axes of x ⊗ g
     return dx.astype(x.dtype), dw.astype(w.dtype)
 
 

@@ -336,10 +336,10 @@ def markdown(results: list[dict]) -> str:
             f"{ups:,.0f}" if ups else "-", f"{total:,.0f}" if total else "-",
             r.get("compile_s", r.get("compile_ahead_s", 0.0)), f"{peak / 2**20:,.0f}" if peak else "-"))
     if passes:
-        lines += ["", "| pass | matmuls | critic_kernel | rows, chunk, warps, stages, columns | seeds | µs per pass | over XLA |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += ["", "| pass | matmuls | critic_kernel | rows, chunk, warps, stages, columns | seeds "
+                  "| µs per pass | over XLA |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {r['pass']} | {r['matmul_dtype']} | {r['critic_kernel']} | "
-                  f"{', '.join(str(r[k]) for k in ('rows', 'chunk', 'warps', 'stages', 'columns') if k in r) or '-'} "
+                  f"{', '.join(str(r[k]) for k in TILE_KEYS if k in r) or '-'} "
                   f"| {r['seeds']} | {r['us_per_pass']:,.1f} | {r['over_xla']:.2f} |" for r in passes]
     profiles = [r for r in results if r.get("mode") == "profile"]
     if profiles:
@@ -355,7 +355,8 @@ def markdown(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-# The kernels' tiles the ``passes`` rows time, (rows, chunk, warps, stages, columns) (``dea_mjx/fused.py``).
+# The kernels' tiles the ``passes`` rows time (``dea_mjx/fused.py``'s ``Tile``).
+TILE_KEYS = ("rows", "chunk", "warps", "stages", "columns")
 FUSED_TILES = ((128, 64, 8, 3, 0), (128, 128, 8, 2, 0), (128, 32, 8, 3, 0), (128, 64, 8, 2, 128),
                (128, 64, 8, 2, 64), (128, 32, 8, 3, 64), (64, 64, 4, 2, 64), (64, 32, 4, 3, 64),
                (128, 128, 8, 2, 128), (32, 64, 4, 1, 64), (256, 64, 8, 2, 64))
