@@ -109,11 +109,11 @@ def test_the_kernel_mode_times_xlas_passes_beside_the_kernels(monkeypatch):
 
 
 def test_the_passes_rows_time_xla_and_each_tile_on_each_dtype():
-    """``--modes passes`` (here at 2 seeds, 2 passes a call): per dtype and pass, XLA's row and
+    """``--modes passes`` (here at 2 seeds, 32 rows, 2 passes a call): per dtype and pass, XLA's row and
     one per tile, each with its rate over XLA's on that dtype, and a tile the compiler refuses
     as a row with its error (on a CPU every tile runs, in the interpreter)."""
     tiles = ((16, 64, 4, 1, 0), (32, 32, 4, 2, 128))
-    rows = benchmark.passes_rows(2, 1, passes=2, tiles=tiles)
+    rows = benchmark.passes_rows(2, 1, passes=2, batch=32, tiles=tiles)
     assert [(r["matmul_dtype"], r["pass"], r["critic_kernel"], r.get("columns")) for r in rows] == [
         (dtype, kind, kernel, columns) for dtype in ("float32", "bfloat16") for kind in ("forward", "actor")
         for kernel, columns in (("xla", None), ("fused", 0), ("fused", 128))]
