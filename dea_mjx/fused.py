@@ -70,7 +70,7 @@ def supported(hidden: tuple[int, ...], layer_norm: bool) -> str | None:
         return "needs critic_layer_norm=false"
     if len(hidden) != 2:
         return f"needs two hidden layers, got hidden_sizes={list(hidden)}"
-    if any(h < 16 or h & (h - 1) for h in hidden) or hidden[1] % min(CHUNK, hidden[1]):
+    if any(h < 16 or h & (h - 1) for h in hidden):  # then every tile's chunk divides the width
         return f"needs hidden widths that are powers of two >= 16, got hidden_sizes={list(hidden)}"
     return None
 
@@ -99,10 +99,15 @@ def _operand(v: jax.Array, dtype: str) -> jax.Array:
     return v.astype(jnp.bfloat16).astype(jnp.float32) if dtype == "bfloat16" else v
 
 
+def _first_layer(x_ref, w1_ref, b1_ref, dtype: str) -> jax.Array:
+    """The block's first hidden layer, relu(x W1 + b1), ``[rows, H1]``."""
+    return jax.nn.relu(_dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :])
+
+
 def _forward_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, q_ref, *, chunk: int, dtype: str):
     """Q of one member on one block of rows, less b3 (added outside), from the program's columns
     of the second hidden layer, in chunks, each folded into the output layer's sum at once."""
-    h1 = jax.nn.relu(_dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :])
+    h1 = _first_layer(x_ref, w1_ref, b1_ref, dtype)
 
     def step(j, q):
         cols = pl.ds(pl.multiple_of(j * chunk, chunk), chunk)
@@ -117,7 +122,7 @@ def _input_grad_kernel(x_ref, w1_ref, b1_ref, w2_ref, b2_ref, w3_ref, g_ref, dx_
     """∂(Σ_b g_b Q(x_b))/∂x_b of one member on one block of rows through the program's columns
     of the second hidden layer (linear in them: the columns' parts add), the forward rows run
     again. ReLU's derivative is 1 where its input is positive, 0 elsewhere (as JAX's)."""
-    h1 = jax.nn.relu(_dot(x_ref[...], w1_ref[...], dtype) + b1_ref[...][None, :])
+    h1 = _first_layer(x_ref, w1_ref, b1_ref, dtype)
     g = _operand(g_ref[...], dtype)[:, None]
 
     def step(j, dh1):
@@ -191,11 +196,17 @@ def _call(kernel, layers: Layers, x: jax.Array, out_shape, out_spec, tile: Tile,
     )(x, *layers[:5], *extra)
 
 
+def _prepared(layers: Layers, x: jax.Array, dtype: str, tile: Tile | None):
+    """The tile fitted to this pass (default: ``TILES[dtype]``), the padded operands and the
+    number of column blocks whose parts the kernels' outputs hold."""
+    tile = (tile or TILES[dtype]).fitted(x.shape[0], layers.w2.shape[2])
+    padded, xp = _padded(layers, x, tile.rows)
+    return tile, padded, xp, layers.w2.shape[2] // tile.columns
+
+
 def _forward(layers: Layers, x: jax.Array, dtype: str, tile: Tile | None) -> jax.Array:
     batch, members = x.shape[0], layers.w1.shape[0]
-    tile = (tile or TILES[dtype]).fitted(batch, layers.w2.shape[2])
-    padded, xp = _padded(layers, x, tile.rows)
-    parts = layers.w2.shape[2] // tile.columns
+    tile, padded, xp, parts = _prepared(layers, x, dtype, tile)
     q = _call(_forward_kernel, padded, xp, jax.ShapeDtypeStruct((members, parts, xp.shape[0]), jnp.float32),
               pl.BlockSpec((None, None, tile.rows), lambda n, i, j: (n, j, i)), tile, dtype)
     return jnp.sum(q, axis=1)[:, :batch] + layers.b3[:, None]
@@ -203,9 +214,7 @@ def _forward(layers: Layers, x: jax.Array, dtype: str, tile: Tile | None) -> jax
 
 def _input_grad(layers: Layers, x: jax.Array, g: jax.Array, dtype: str, tile: Tile | None) -> jax.Array:
     (batch, features), members = x.shape, layers.w1.shape[0]
-    tile = (tile or TILES[dtype]).fitted(batch, layers.w2.shape[2])
-    padded, xp = _padded(layers, x, tile.rows)
-    parts = layers.w2.shape[2] // tile.columns
+    tile, padded, xp, parts = _prepared(layers, x, dtype, tile)
     gp = jnp.pad(g, ((0, 0), (0, xp.shape[0] - batch)))
     dx = _call(_input_grad_kernel, padded, xp, jax.ShapeDtypeStruct((members, parts) + xp.shape, jnp.float32),
                pl.BlockSpec((None, None, tile.rows, xp.shape[1]), lambda n, i, j: (n, j, i, 0)), tile, dtype,
@@ -236,6 +245,7 @@ def _ensemble_q_bwd(dtype, tile, residuals, g):
 ensemble_q.defvjp(_ensemble_q_fwd, _ensemble_q_bwd)
 
 
-def critic_q(params, obs: jax.Array, action: jax.Array, matmul_dtype: str = "float32") -> jax.Array:
+def critic_q(params, obs: jax.Array, action: jax.Array, matmul_dtype: str = "float32",
+             tile: Tile | None = None) -> jax.Array:
     """``EnsembleCritic.apply(params, obs, action)`` through the kernels: ``[N, B]``."""
-    return ensemble_q(layers_of(params), jnp.concatenate([obs, action], axis=-1), matmul_dtype)
+    return ensemble_q(layers_of(params), jnp.concatenate([obs, action], axis=-1), matmul_dtype, tile)

@@ -68,9 +68,9 @@ def test_compared_rows_pair_float32_and_bfloat16_timed_in_turn(monkeypatch):
     assert bf16["bf16_over_f32"] == 2.0 and "bf16_over_f32" not in f32
 
 
-def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypatch):
-    """``--modes kappa``: the faithful update at both ``kappa_critics`` values, each row with the
-    value it ran and the ``--set`` settings (which reach the faithful rows too)."""
+def faithful_calls_made(monkeypatch) -> list:
+    """Replaces the faithful rows' caller with one that times nothing; the list it returns
+    fills with each call's ``overrides``, in order."""
     made = []
 
     def fake_call(*args, overrides=(), **kwargs):
@@ -78,6 +78,13 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
         return (lambda: None), {"kind": "dea", "seeds": args[4]}
 
     monkeypatch.setattr(benchmark, "faithful_call", fake_call)
+    return made
+
+
+def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypatch):
+    """``--modes kappa``: the faithful update at both ``kappa_critics`` values, each row with the
+    value it ran and the ``--set`` settings (which reach the faithful rows too)."""
+    made = faithful_calls_made(monkeypatch)
     rows = []
     args = benchmark.argparse.Namespace(set=["matmul_dtype=bfloat16"], envs=None)
     sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs=None, parallel=None))
@@ -92,13 +99,7 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
 def test_the_kernel_mode_times_xlas_passes_beside_the_kernels(monkeypatch):
     """``--modes kernel``: the faithful update with ``critic_kernel`` xla, then fused, with the
     ``--set`` settings; no massive rows (the preset's LayerNorm critics have no kernels)."""
-    made = []
-
-    def fake_call(*args, overrides=(), **kwargs):
-        made.append(overrides)
-        return (lambda: None), {"kind": "dea", "seeds": args[4]}
-
-    monkeypatch.setattr(benchmark, "faithful_call", fake_call)
+    made = faithful_calls_made(monkeypatch)
     rows = []
     args = benchmark.argparse.Namespace(set=["matmul_dtype=bfloat16"], envs="ant")
     sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs="ant", parallel="8"))
@@ -124,13 +125,7 @@ def test_the_passes_rows_time_xla_and_each_tile_on_each_dtype():
 def test_the_options_mode_times_none_each_option_and_both_in_turn(monkeypatch):
     """``--modes options``: the faithful update with no numerics-changing option, each alone and
     both, timed interleaved, each row naming its options and its rate over the row without."""
-    made = []
-
-    def fake_call(*args, overrides=(), **kwargs):
-        made.append(overrides)
-        return (lambda: None), {"kind": "dea", "seeds": args[4]}
-
-    monkeypatch.setattr(benchmark, "faithful_call", fake_call)
+    made = faithful_calls_made(monkeypatch)
     monkeypatch.setattr(benchmark, "interleaved", lambda calls, repeats: [
         (1.0, [0.4 / (i + 1)] * repeats) for i, _ in enumerate(calls)])
     rows = []

@@ -2,6 +2,8 @@
 gradients, under the seeds' vmap and in a whole update; and their GPU lowering, which a CPU can
 produce (Pallas emits Triton's IR before any GPU compiler sees it)."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -44,9 +46,8 @@ def test_the_gradients_are_the_critics_in_the_action_and_in_the_parameters():
     def loss(q_fn, p, action):
         return jnp.sum(weights * jnp.tanh(q_fn(p, rows.obs, action)))
 
-    def split(p, obs, action):  # the second layer's columns in two programs' parts
-        return fused.ensemble_q(fused.layers_of(p), jnp.concatenate([obs, action], -1), "float32",
-                                fused.Tile(rows=16, chunk=16, columns=32))
+    # the second layer's columns in two programs' parts
+    split = functools.partial(fused.critic_q, tile=fused.Tile(rows=16, chunk=16, columns=32))
 
     for q_fn in (fused.critic_q, split):
         for argnum in (0, 1):

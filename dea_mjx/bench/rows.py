@@ -381,8 +381,7 @@ def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, ti
         _, critic = networks(load_config(["env=Hopper-v5", "ensemble_size=10", f"matmul_dtype={dtype}"]), 3)
         yield "xla", {}, critic.apply
         for tile in map(fused.Tile._make, tiles):
-            yield "fused", tile._asdict(), partial(lambda p, o, a, tile: fused.ensemble_q(
-                fused.layers_of(p), jnp.concatenate([o, a], -1), dtype, tile), tile=tile)
+            yield "fused", tile._asdict(), partial(fused.critic_q, matmul_dtype=dtype, tile=tile)
 
     def program(q, pass_kind):
         def one(p, o, a):
