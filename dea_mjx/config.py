@@ -111,11 +111,12 @@ class Config:
                                       "(member by member) | auto (on a CPU loop with critic_layer_norm, else vmap; "
                                       "batched on an accelerator)",
                               choices=("auto", "vmap", "batched", "loop"))
-    critic_kernel: str = key("xla", "the critic passes that need no gradient of the critics' parameters (the "
-                                    "target, the rule's inputs, the actor's): xla | fused (one Pallas kernel per "
-                                    "pass, the activations on chip; two hidden layers, no LayerNorm; a GPU "
-                                    "option, the same function up to float rounding)",
-                             choices=("xla", "fused"))
+    critic_kernel: str = key("xla", "how the critic passes run: xla | fused (the passes that need no gradient "
+                                    "of the critics' parameters, the target, the rule's inputs and the actor's, "
+                                    "as Pallas kernels, the activations on chip; two hidden layers, no LayerNorm; "
+                                    "a GPU option, the same function up to float rounding) | fused_all (those "
+                                    "and the critic step's own pass)",
+                             choices=("xla", "fused", "fused_all"))
     adam_layout: str = key("auto", "how Adam steps the actor's and the critics' parameters: flat (one "
                                    "raveled vector per group: a few fused passes, but on every step a "
                                    "concatenation of the gradients) | leaves (leaf by leaf, no "
@@ -465,11 +466,11 @@ def validate(cfg: Config) -> None:
     _require(len(cfg.hidden_sizes) > 0 and all(h > 0 for h in cfg.hidden_sizes),
              f"hidden_sizes must be a non-empty list of positive widths, got {list(cfg.hidden_sizes)} "
              f"(for example hidden_sizes=[256,256])")
-    if cfg.critic_kernel == "fused":
+    if cfg.critic_kernel != "xla":
         from dea_mjx.fused import supported
 
         complaint = supported(tuple(cfg.hidden_sizes), cfg.critic_layer_norm)
-        _require(complaint is None, f"critic_kernel=fused {complaint}; or use critic_kernel=xla")
+        _require(complaint is None, f"critic_kernel={cfg.critic_kernel} {complaint}; or use critic_kernel=xla")
     _require(bool(cfg.compile_cache), "compile_cache must be on, off or a folder, got ''")
 
 

@@ -34,6 +34,7 @@ steps read α from before its step; here α steps last, so they read the same α
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Callable, NamedTuple
 
 import flax.struct
@@ -74,12 +75,13 @@ class LearnerState:
 
 
 def critic_loss(critic: EnsembleCritic, params, batch: Batch, y: jax.Array, reduction: str = "sum",
-                mask_truncated: bool = False):
+                mask_truncated: bool = False, critic_q: Callable | None = None):
     """Line 6: Σ_i mean_B (Q_i(s, a) − y)² (``reduction="sum"``) or ½ · mean over members and
     batch (``"half_mean"``), every member on the shared target; with ``mask_truncated`` a
-    time-limit row's errors are zero (Brax). Aux: Q [N, B] and each row's loss [B] (their
-    batch mean is the loss)."""
-    q = critic.apply(params, batch.obs, batch.action)
+    time-limit row's errors are zero (Brax). ``critic_q(params, obs, action)`` runs the
+    ensemble (default: ``critic.apply``). Aux: Q [N, B] and each row's loss [B] (their batch
+    mean is the loss)."""
+    q = (critic_q or critic.apply)(params, batch.obs, batch.action)
     assert q.shape == (critic.ensemble_size, batch.obs.shape[0]), q.shape
     error = q - y[None]
     if mask_truncated and batch.truncated is not None:
@@ -127,6 +129,7 @@ class Parts(NamedTuple):
     rule: Rule
     tx: dict  # optimiser per parameter group: actor, critic, alpha
     critic_q: Callable  # (params, obs, action) -> Q [N, B] for a pass that needs no gradient of params
+    critic_step_q: Callable  # the same for the critic step's own pass (line 6)
     entropy_target: float
     all_mean: Callable  # mean over data-parallel devices (identity on one device)
 
@@ -154,15 +157,17 @@ def networks(cfg, action_size: int) -> tuple[Actor, EnsembleCritic]:
     return actor, critic
 
 
-def critic_passes(cfg, critic: EnsembleCritic) -> Callable:
-    """How the passes run that read the critics but differentiate none of their parameters (the
-    target, the rule's inputs, the actor's loss): ``critic_kernel=fused`` runs each as one Pallas
-    kernel (``dea_mjx/fused.py``), ``xla`` as the critic step's own pass runs."""
-    if cfg.critic_kernel == "fused":
-        from dea_mjx.fused import critic_q
+def critic_passes(cfg, critic: EnsembleCritic) -> tuple[Callable, Callable]:
+    """How the critic passes run: those that read the critics but differentiate none of their
+    parameters (the target, the rule's inputs, the actor's loss), then the critic step's own.
+    ``critic_kernel=fused`` runs the first through Pallas kernels (``dea_mjx/fused.py``),
+    ``fused_all`` both, ``xla`` both as XLA's matmuls."""
+    if cfg.critic_kernel == "xla":
+        return critic.apply, critic.apply
+    from dea_mjx.fused import critic_q
 
-        return lambda params, obs, action: critic_q(params, obs, action, cfg.matmul_dtype)
-    return critic.apply
+    kernels = functools.partial(critic_q, matmul_dtype=cfg.matmul_dtype)
+    return kernels, kernels if cfg.critic_kernel == "fused_all" else critic.apply
 
 
 def adam_form(cfg, platform: str | None = None) -> str:
@@ -196,10 +201,11 @@ def make_learner(cfg, obs_size: int, action_size: int, axis_name: str | None = N
     and metric is averaged over it (every loss is a batch mean, so the mean of the per-device
     gradients is the gradient on the whole minibatch), and replicated parameters stay identical."""
     actor, critic = networks(cfg, action_size)
+    critic_q, critic_step_q = critic_passes(cfg, critic)
     parts = Parts(
         cfg=cfg, actor=actor, critic=critic, rule=RULES[cfg.algo],
         tx={"actor": adam(cfg, cfg.actor_lr), "critic": adam(cfg, cfg.critic_lr), "alpha": optax.adam(cfg.alpha_lr)},
-        critic_q=critic_passes(cfg, critic),
+        critic_q=critic_q, critic_step_q=critic_step_q,
         entropy_target=entropy_target(cfg, action_size),
         all_mean=(lambda tree: tree) if axis_name is None else (lambda tree: jax.lax.pmean(tree, axis_name)))
 
@@ -292,7 +298,7 @@ def critic_step(p: Parts, state: LearnerState, batch: Batch, target: "Target"):
     """Lines 6-7: the critics regress onto y_κ̄, then the targets follow by Polyak averaging."""
     critic_params, critic_opt, _, (q_sa, row_loss) = gradient_step(
         p.tx["critic"], lambda params: critic_loss(p.critic, params, batch, target.y, p.cfg.critic_loss,
-                                                   p.cfg.truncation == "mask"),
+                                                   p.cfg.truncation == "mask", p.critic_step_q),
         state.critic_params, state.critic_opt, p.all_mean)
     target_params = optax.incremental_update(critic_params, state.target_params, p.cfg.tau)
     metrics = {"critic/loss": row_loss, "critic/q_mean": jnp.mean(q_sa, axis=0), "critic/target_mean": target.y,

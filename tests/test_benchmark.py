@@ -97,29 +97,30 @@ def test_the_kappa_mode_times_both_readings_with_the_commands_settings(monkeypat
 
 
 def test_the_kernel_mode_times_xlas_passes_beside_the_kernels(monkeypatch):
-    """``--modes kernel``: the faithful update with ``critic_kernel`` xla, then fused, with the
-    ``--set`` settings; no massive rows (the preset's LayerNorm critics have no kernels)."""
+    """``--modes kernel``: the faithful update with ``critic_kernel`` xla, fused and fused_all,
+    with the ``--set`` settings; no massive rows (the preset's LayerNorm critics have no kernels)."""
     made = faithful_calls_made(monkeypatch)
     rows = []
     args = benchmark.argparse.Namespace(set=["matmul_dtype=bfloat16"], envs="ant")
     sizes = benchmark.sizes(benchmark.argparse.Namespace(quick=True, envs="ant", parallel="8"))
     benchmark.mode_kernel(args, sizes, lambda *emitted: rows.extend(emitted))
-    assert made == [("critic_kernel=xla", "matmul_dtype=bfloat16"),
-                    ("critic_kernel=fused", "matmul_dtype=bfloat16")] * 2  # 1 seed, then 2
-    assert [r["critic_kernel"] for r in rows] == ["xla", "fused"] * 2 and "fused_over_xla" in rows[1]
+    assert made == [("critic_kernel=xla", "matmul_dtype=bfloat16"), ("critic_kernel=fused", "matmul_dtype=bfloat16"),
+                    ("critic_kernel=fused_all", "matmul_dtype=bfloat16")] * 2  # 1 seed, then 2
+    assert [r["critic_kernel"] for r in rows] == ["xla", "fused", "fused_all"] * 2
+    assert "fused_over_xla" not in rows[0] and "fused_over_xla" in rows[1] and "fused_over_xla" in rows[2]
 
 
 def test_the_passes_rows_time_xla_and_each_tile_on_each_dtype():
     """``--modes passes`` (here at 2 seeds, 32 rows, 2 passes a call): per dtype and pass, XLA's row and
     one per tile, each with its rate over XLA's on that dtype, and a tile the compiler refuses
     as a row with its error (on a CPU every tile runs, in the interpreter)."""
-    tiles = ((16, 64, 4, 1, 0), (32, 32, 4, 2, 128))
+    tiles = ((16, 64, 4, 1, 0, 16, 32), (32, 32, 4, 2, 128))
     rows = benchmark.passes_rows(2, 1, passes=2, batch=32, tiles=tiles)
     assert [(r["matmul_dtype"], r["pass"], r["critic_kernel"], r.get("columns")) for r in rows] == [
-        (dtype, kind, kernel, columns) for dtype in ("float32", "bfloat16") for kind in ("forward", "actor")
+        (dtype, kind, kernel, columns) for dtype in ("float32", "bfloat16") for kind in ("forward", "actor", "critic")
         for kernel, columns in (("xla", None), ("fused", 0), ("fused", 128))]
     assert all(r["us_per_pass"] > 0 and "error" not in r for r in rows)
-    assert [r["over_xla"] for r in rows if r["critic_kernel"] == "xla"] == [1.0] * 4
+    assert [r["over_xla"] for r in rows if r["critic_kernel"] == "xla"] == [1.0] * 6
 
 
 def test_the_options_mode_times_none_each_option_and_both_in_turn(monkeypatch):

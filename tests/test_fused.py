@@ -67,6 +67,24 @@ def test_bfloat16_operands_match_the_networks_bfloat16_matmuls():
     assert float(jnp.max(jnp.abs(got - critic.apply(params, rows.obs, rows.action)))) > 0  # bf16 did round
 
 
+def test_bfloat16_gradients_match_the_networks_bfloat16_backward_pass():
+    """The backward kernels round each product's operands to bfloat16 as the networks' bfloat16
+    matmuls do (``networks.bfloat16_matmul``'s backward), the cotangents too."""
+    _, params = critic_and_params()
+    bf16 = EnsembleCritic(4, (32, 64), matmul_dtype="bfloat16")
+    rows = random_batch(jax.random.PRNGKey(9), 40)
+    weights = jax.random.normal(jax.random.PRNGKey(10), (4, 40))
+
+    def loss(q_fn, p, action):
+        return jnp.sum(weights * q_fn(p, rows.obs, action) ** 2)
+
+    fused_bf16 = functools.partial(fused.critic_q, matmul_dtype="bfloat16")
+    expected = jax.grad(lambda *a: loss(bf16.apply, *a), (0, 1))(params, rows.action)
+    got = jax.grad(lambda *a: loss(fused_bf16, *a), (0, 1))(params, rows.action)
+    for e, g in zip(jax.tree.leaves(expected), jax.tree.leaves(got)):
+        np.testing.assert_allclose(g, e, rtol=1e-5, atol=1e-5)  # float32 operands: off by several percent
+
+
 def test_the_kernel_maps_over_seeds():
     critic, params = critic_and_params()
     seeds = jax.tree.map(lambda w: jnp.stack([w, 0.5 * w, -w]), params)
@@ -78,21 +96,25 @@ def test_the_kernel_maps_over_seeds():
 
 
 def test_the_actors_pass_computes_no_gradient_of_the_critics_parameters():
-    """The parameters' cotangent (XLA's autodiff, for a caller that asks) is dropped where
-    nothing reads it: the compiled gradient in the action has no matmul of W2's shape."""
+    """The by-columns kernel (W2's gradient) runs only where its outputs are read: the compiled
+    gradient in the action has no matmul of W2's gradient block ``[H1, grad_columns]``, the
+    gradient in the parameters has it and no ∂/∂x block ``[rows, K]``."""
     _, params = critic_and_params(hidden=(32, 64))
     obs = jnp.zeros((48, 5))
     in_action = jax.jit(jax.grad(lambda a: jnp.sum(fused.critic_q(params, obs, a))))
     in_params = jax.jit(jax.grad(lambda p: jnp.sum(fused.critic_q(p, obs, jnp.zeros((48, 2))))))
-    assert "f32[4,32,64]{2,1,0} dot(" in in_params.lower(params).compile().as_text()
-    assert "f32[4,32,64]{2,1,0} dot(" not in in_action.lower(jnp.zeros((48, 2))).compile().as_text()
+    action_text = in_action.lower(jnp.zeros((48, 2))).compile().as_text()
+    params_text = in_params.lower(params).compile().as_text()
+    w2_block, dx_block = "f32[32,64]{1,0} dot(", "f32[64,16]{1,0} dot("
+    assert w2_block in params_text and dx_block not in params_text
+    assert w2_block not in action_text and dx_block in action_text
 
 
-@pytest.mark.parametrize("algo", ["dea", "sac"])
-def test_an_update_with_the_kernels_is_the_update_with_xlas_passes(algo):
+@pytest.mark.parametrize("algo, kernel", [("dea", "fused"), ("sac", "fused"), ("dea", "fused_all")])
+def test_an_update_with_the_kernels_is_the_update_with_xlas_passes(algo, kernel):
     batch = random_batch(jax.random.PRNGKey(8), 32)
     states = []
-    for kernel in ("xla", "fused"):
+    for kernel in ("xla", kernel):
         cfg = load_config([f"algo={algo}", "ensemble_size=4", "hidden_sizes=[32,32]", f"critic_kernel={kernel}"])
         learner = make_learner(cfg, 5, 2)
         state, update = learner.init(jax.random.PRNGKey(0)), jax.jit(learner.update)
@@ -107,18 +129,20 @@ def test_an_update_with_the_kernels_is_the_update_with_xlas_passes(algo):
 
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
 def test_the_kernels_lower_for_a_gpu_on_this_cpu(dtype, monkeypatch):
-    """The actor's pass lowered for CUDA holds both kernels as Triton calls: what Pallas refuses
-    to lower fails here, without a GPU."""
+    """A pass differentiated in the parameters and the action, lowered for CUDA, holds the three
+    kernels (forward, by rows, by columns) as Triton calls: what Pallas refuses to lower fails
+    here, without a GPU."""
     monkeypatch.setattr(fused, "interpreted", lambda: False)
     critic, params = critic_and_params(n=10, obs=11, act=3, hidden=(256, 256))
     seeds = jax.tree.map(lambda w: jnp.stack([w, w]), params)
     obs = jnp.zeros((2, 256, 11))
 
-    def actor_pass(action):
-        return jnp.sum(jax.vmap(fused.critic_q, in_axes=(0, 0, 0, None))(seeds, obs, action, dtype))
+    def critic_pass(p, action):
+        return jnp.sum(jax.vmap(fused.critic_q, in_axes=(0, 0, 0, None))(p, obs, action, dtype) ** 2)
 
-    text = jax.jit(jax.grad(actor_pass)).trace(jnp.zeros((2, 256, 3))).lower(lowering_platforms=("cuda",)).as_text()
-    assert text.count("__gpu$xla.gpu.triton") == 2
+    lowered = jax.jit(jax.grad(critic_pass, (0, 1))).trace(seeds, jnp.zeros((2, 256, 3))).lower(
+        lowering_platforms=("cuda",))
+    assert lowered.as_text().count("__gpu$xla.gpu.triton") == 3
 
 
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])

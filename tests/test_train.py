@@ -153,7 +153,8 @@ def test_cli_hopper_host_sample_efficient_two_seeds(tmp_path):
     (["critic_kernel=fused", "critic_layer_norm=true"], "critic_kernel=fused needs critic_layer_norm=false"),
     (["critic_kernel=fused", "hidden_sizes=[64,64,64]"], "critic_kernel=fused needs two hidden layers"),
     (["critic_kernel=fused", "hidden_sizes=[256,100]"], "needs hidden widths that are powers of two >= 16"),
-    (["critic_kernel=triton"], "unknown critic_kernel 'triton'; choose one of: xla, fused"),
+    (["critic_kernel=fused_all", "hidden_sizes=[256]"], "critic_kernel=fused_all needs two hidden layers"),
+    (["critic_kernel=triton"], "unknown critic_kernel 'triton'; choose one of: xla, fused, fused_all"),
     (["batch_size=abc"], "bad value for batch_size"),
     (["oops"], "expected key=value"),
 ])

@@ -274,17 +274,18 @@ def mode_adam(args, s: Sizes, emit) -> None:
 
 
 def mode_kernel(args, s: Sizes, emit) -> None:
-    """``critic_kernel=xla`` beside ``fused``, interleaved: the passes that differentiate no
-    critic parameter as XLA's matmuls or one Pallas kernel each; the faithful N = 10, UTD 20
-    update at 1 and 10 seeds (the massive preset's LayerNorm critics have no kernels)."""
-    side_by_side(args, s, emit, "critic_kernel", ("xla", "fused"), (), "fused_over_xla")
+    """``critic_kernel=xla`` beside ``fused`` and ``fused_all``, interleaved: the critic passes
+    as XLA's matmuls, those that differentiate no critic parameter as Pallas kernels, and every
+    pass so; the faithful N = 10, UTD 20 update at 1 and 10 seeds (the massive preset's
+    LayerNorm critics have no kernels)."""
+    side_by_side(args, s, emit, "critic_kernel", ("xla", "fused", "fused_all"), (), "fused_over_xla")
 
 
 def mode_passes(args, s: Sizes, emit) -> None:
     """The critic passes alone, XLA's beside the kernels' at each tile (``FUSED_TILES``), 10
     seeds (``--quick``: 2 seeds, two tiles) at the faithful sizes."""
     if s.quick:
-        emit(*passes_rows(2, 3, passes=2, tiles=((16, 64, 4, 1, 0), (64, 32, 8, 2, 64))))
+        emit(*passes_rows(2, 3, passes=2, tiles=((16, 64, 4, 1, 0, 16, 32), (64, 32, 8, 2, 64))))
     else:
         emit(*passes_rows(10, max(s.repeats, 7)))
 
@@ -381,7 +382,7 @@ def mode_profile(args, s: Sizes, emit) -> None:
               "busy time adds up overlapping kernels (XLA_FLAGS=--xla_gpu_command_buffer_scheduling_mode=LHS "
               "times kernels one after another)", file=sys.stderr)
     for seeds in (1, 2) if s.quick else (1, 10):
-        call, row = faithful_call(11, 3, 10, 20, seeds, 5)
+        call, row = faithful_call(11, 3, 10, 20, seeds, 5, overrides=tuple(args.set))
         emit(row | {"mode": "profile", "graph_order": order, **profile(call, 20 * 5)})
     for name in s.envs if args.envs else []:
         for n in s.parallel:

@@ -139,7 +139,7 @@ def kernel_table(events: list[dict], updates: int, top: int = 12) -> dict:
                     for name, us in total.most_common(top)]}
 
 
-def profile(call, updates_per_call: int, calls: int = 2) -> dict:
+def profile(call, updates_per_call: int, calls: int = 2, top: int = 40) -> dict:
     """``call`` (compiled and run once first) ``calls`` times under the JAX profiler: the wall
     microseconds per update beside the trace's kernel table, and the share of the wall the
     device was busy (well under 1: launches and host syncs, not kernels, set the pace)."""
@@ -150,6 +150,6 @@ def profile(call, updates_per_call: int, calls: int = 2) -> dict:
             for _ in range(calls):
                 np.asarray(call())
             wall = time.perf_counter() - start
-        table = kernel_table(read_trace(folder), calls * updates_per_call)
+        table = kernel_table(read_trace(folder), calls * updates_per_call, top)
     wall_us = 1e6 * wall / (calls * updates_per_call)
     return {"wall_us_per_update": wall_us, "busy_share": table["busy_us_per_update"] / wall_us, **table}

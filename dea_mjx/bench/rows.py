@@ -153,12 +153,13 @@ def bench_faithful(obs_size: int, action_size: int, ensemble: int, updates: int,
 
 def compared_rows(callers: list, repeats: int, updates_per_call: int, key: str, values: tuple,
                   ratio: str) -> list[dict]:
-    """Two callers' rows, ``key`` set to its value in each, timed interleaved; the second row
-    with ``ratio``: its updates/s over the first's."""
+    """The callers' rows, ``key`` set to its value in each, timed interleaved; each row after
+    the first with ``ratio``: its updates/s over the first's."""
     timings = interleaved([call for call, _ in callers], repeats)
     rows = [with_rates(row | {key: value}, first, times, updates_per_call)
             for (_, row), (first, times), value in zip(callers, timings, values)]
-    rows[1][ratio] = rows[1]["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
+    for row in rows[1:]:
+        row[ratio] = row["updates_per_s_per_seed"] / rows[0]["updates_per_s_per_seed"]
     return rows
 
 
@@ -336,7 +337,8 @@ def markdown(results: list[dict]) -> str:
             f"{ups:,.0f}" if ups else "-", f"{total:,.0f}" if total else "-",
             r.get("compile_s", r.get("compile_ahead_s", 0.0)), f"{peak / 2**20:,.0f}" if peak else "-"))
     if passes:
-        lines += ["", "| pass | matmuls | critic_kernel | rows, chunk, warps, stages, columns | seeds "
+        lines += ["", "| pass | matmuls | critic_kernel | rows, chunk, warps, stages, columns, grad rows, grad columns "
+                  "| seeds "
                   "| µs per pass | over XLA |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {r['pass']} | {r['matmul_dtype']} | {r['critic_kernel']} | "
                   f"{', '.join(str(r[k]) for k in TILE_KEYS if k in r) or '-'} "
@@ -356,19 +358,19 @@ def markdown(results: list[dict]) -> str:
 
 
 # The kernels' tiles the ``passes`` rows time (``dea_mjx/fused.py``'s ``Tile``).
-TILE_KEYS = ("rows", "chunk", "warps", "stages", "columns")
-FUSED_TILES = ((128, 64, 8, 3, 0), (128, 128, 8, 2, 0), (128, 32, 8, 3, 0), (128, 64, 8, 2, 128),
-               (128, 64, 8, 2, 64), (128, 32, 8, 3, 64), (64, 64, 4, 2, 64), (64, 32, 4, 3, 64),
-               (128, 128, 8, 2, 128), (32, 64, 4, 1, 64), (256, 64, 8, 2, 64))
+TILE_KEYS = ("rows", "chunk", "warps", "stages", "columns", "grad_rows", "grad_columns")
+FUSED_TILES = ((128, 128, 8, 2, 0, 64, 64), (128, 64, 8, 2, 64, 64, 64), (128, 128, 8, 2, 0, 32, 64),
+               (128, 128, 8, 2, 0, 64, 32), (128, 128, 8, 2, 0, 128, 64), (128, 128, 8, 2, 0, 32, 128))
 
 
 def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, tiles=FUSED_TILES,
                 dtypes=("float32", "bfloat16")) -> list[dict]:
     """The critic passes of ``critic_kernel`` alone, at the faithful sizes (N = 10, Hopper's
-    input, ``seeds`` vmapped): ``passes`` forward passes (``forward``) and forward-and-input-
-    gradient passes (``actor``: ∂ΣQ/∂a) per call, by XLA (the critics' form of an update) and by
-    the kernels at each tile, on each matmul dtype, interleaved. ``over_xla`` is the row's
-    passes/s over XLA's on the same dtype."""
+    input, ``seeds`` vmapped): ``passes`` forward passes (``forward``), forward-and-input-
+    gradient passes (``actor``: ∂ΣQ/∂a) and forward-and-parameter-gradient passes (``critic``:
+    ∂ΣQ²/∂θ, the critic step's) per call, by XLA (the critics' form of an update) and by the
+    kernels at each tile, on each matmul dtype, interleaved. ``over_xla`` is the row's passes/s
+    over XLA's on the same dtype."""
     from dea_mjx import fused
     from dea_mjx.config import load_config
     from dea_mjx.learner import networks
@@ -380,13 +382,16 @@ def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, ti
     def forms(dtype):
         _, critic = networks(load_config(["env=Hopper-v5", "ensemble_size=10", f"matmul_dtype={dtype}"]), 3)
         yield "xla", {}, critic.apply
-        for tile in map(fused.Tile._make, tiles):
+        for tile in (fused.Tile(*t) for t in tiles):
             yield "fused", tile._asdict(), partial(fused.critic_q, matmul_dtype=dtype, tile=tile)
 
     def program(q, pass_kind):
         def one(p, o, a):
             if pass_kind == "forward":
                 return jnp.sum(q(p, o, a))
+            if pass_kind == "critic":
+                grads = jax.grad(lambda params: jnp.sum(q(params, o, a) ** 2))(p)
+                return sum(jnp.sum(g) for g in jax.tree.leaves(grads))
             return jnp.sum(jax.grad(lambda act: jnp.sum(q(p, o, act)))(a))
         per_seed = jax.vmap(one)  # the seeds, as training maps them
         return jax.jit(lambda p, o, a: jax.lax.map(lambda xs: per_seed(p, *xs), (o, a)))
@@ -396,7 +401,7 @@ def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, ti
         jax.random.split(keys[0], seeds))
     rows, callers = [], []
     for dtype in dtypes:
-        for pass_kind in ("forward", "actor"):
+        for pass_kind in ("forward", "actor", "critic"):
             for kernel, tile, q in forms(dtype):
                 about = {"kind": "passes", "pass": pass_kind, "matmul_dtype": dtype, "critic_kernel": kernel,
                          **tile, "seeds": seeds, "batch_size": batch, "ensemble_size": 10}
