@@ -359,8 +359,9 @@ def markdown(results: list[dict]) -> str:
 
 # The kernels' tiles the ``passes`` rows time (``dea_mjx/fused.py``'s ``Tile``).
 TILE_KEYS = ("rows", "chunk", "warps", "stages", "columns", "grad_rows", "grad_columns")
-FUSED_TILES = ((128, 128, 8, 2, 0, 64, 64), (128, 64, 8, 2, 64, 64, 64), (128, 128, 8, 2, 0, 32, 64),
-               (128, 128, 8, 2, 0, 64, 32), (128, 128, 8, 2, 0, 128, 64), (128, 128, 8, 2, 0, 32, 128))
+FUSED_TILES = ((128, 128, 8, 2, 0, 64, 64), (128, 64, 8, 2, 0, 64, 64), (128, 128, 8, 1, 0, 64, 64),
+               (128, 64, 8, 2, 64, 64, 64), (128, 128, 8, 2, 0, 32, 64), (128, 128, 8, 2, 0, 64, 128),
+               (128, 128, 8, 2, 0, 128, 64))
 
 
 def passes_rows(seeds: int, repeats: int, passes: int = 20, batch: int = 256, tiles=FUSED_TILES,
