@@ -226,6 +226,7 @@ class Tile(NamedTuple):
 
 
 def _call(kernel, grid, in_specs, out_specs, out_shape, tile: Tile, **static):
+    """``kernel``'s Pallas call on the tile's warps and stages (on a CPU, interpreted)."""
     from jax.experimental.pallas import triton as plgpu
 
     return pl.pallas_call(
@@ -324,7 +325,8 @@ def _ensemble_q_fwd(layers, x, dtype, tile):
 
 def _ensemble_q_bwd(dtype, tile, residuals, g):
     x, (padded, xp, h1, h2) = residuals
-    (batch, features), tile = x.shape, (tile or TILES[dtype]).fitted(*g.shape[1:], padded.w2.shape[2])
+    batch, features = x.shape
+    tile = (tile or TILES[dtype]).fitted(batch, padded.w2.shape[2])  # the forward's rows
     gp = jnp.pad(g, ((0, 0), (0, xp.shape[0] - batch)))  # padded rows: no cotangent, no gradient
     dx, dw1, db1 = _rows_grad(padded, xp, h1, h2, gp, dtype, tile)
     dw2, db2, dw3 = _columns_grad(padded, h1, h2, gp, dtype, tile)

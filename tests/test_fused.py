@@ -1,6 +1,6 @@
-"""The critic kernels (``critic_kernel=fused``): the same function as the critics XLA runs, its
-gradients, under the seeds' vmap and in a whole update; and their GPU lowering, which a CPU can
-produce (Pallas emits Triton's IR before any GPU compiler sees it)."""
+"""The critic kernels (``critic_kernel=fused`` and ``fused_all``): the same function as the
+critics XLA runs, its gradients, under the seeds' vmap and in a whole update; and their GPU
+lowering, which a CPU can produce (Pallas emits Triton's IR before any GPU compiler sees it)."""
 
 import functools
 
@@ -85,14 +85,24 @@ def test_bfloat16_gradients_match_the_networks_bfloat16_backward_pass():
         np.testing.assert_allclose(g, e, rtol=1e-5, atol=1e-5)  # float32 operands: off by several percent
 
 
-def test_the_kernel_maps_over_seeds():
+def test_the_kernels_map_over_seeds():
+    """Q and its gradients in the parameters and the action, the seeds vmapped as training maps
+    them (a grid axis more for every kernel)."""
     critic, params = critic_and_params()
     seeds = jax.tree.map(lambda w: jnp.stack([w, 0.5 * w, -w]), params)
     rows = random_batch(jax.random.PRNGKey(7), 16)
+
+    def loss(q_fn, p, action):
+        return jnp.sum(q_fn(p, rows.obs, action) ** 2)
+
     got = jax.vmap(fused.critic_q, in_axes=(0, None, None))(seeds, rows.obs, rows.action)
+    grads = jax.vmap(jax.grad(lambda *a: loss(fused.critic_q, *a), (0, 1)), in_axes=(0, None))(seeds, rows.action)
     for i in range(3):
         one = jax.tree.map(lambda w: w[i], seeds)
         np.testing.assert_allclose(got[i], critic.apply(one, rows.obs, rows.action), rtol=1e-5, atol=1e-5)
+        expected = jax.grad(lambda *a: loss(critic.apply, *a), (0, 1))(one, rows.action)
+        for e, g in zip(jax.tree.leaves(expected), jax.tree.leaves(grads)):
+            np.testing.assert_allclose(g[i], e, rtol=1e-4, atol=1e-5)
 
 
 def test_the_actors_pass_computes_no_gradient_of_the_critics_parameters():
