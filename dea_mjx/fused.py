@@ -81,14 +81,6 @@ def supported(hidden: tuple[int, ...], layer_norm: bool) -> str | None:
     return None
 
 
-def reference_q(layers: Layers, x: jax.Array, matmul_dtype: str = "float32") -> jax.Array:
-    """What the kernels compute, in XLA's ops: every member's Q on the shared input, ``[N, B]``."""
-    dot = functools.partial(_dot, dtype=matmul_dtype)
-    h1 = jax.nn.relu(jax.vmap(lambda w: dot(x, w))(layers.w1) + layers.b1[:, None])
-    h2 = jax.nn.relu(jax.vmap(dot)(h1, layers.w2) + layers.b2[:, None])
-    return jnp.einsum("nbh,nh->nb", _operand(h2, matmul_dtype), _operand(layers.w3, matmul_dtype)) + layers.b3[:, None]
-
-
 def _dot(a: jax.Array, b: jax.Array, dtype: str = "float32", transpose_a: bool = False,
          transpose_b: bool = False) -> jax.Array:
     """``a @ b`` of 2-D arrays (``aᵀ``, ``bᵀ`` where asked), float32 result, on ``dtype`` operands
@@ -313,8 +305,9 @@ TILES = {"bfloat16": Tile(), "float32": Tile(chunk=64, columns=64)}
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3))
 def ensemble_q(layers: Layers, x: jax.Array, dtype: str = "float32", tile: Tile | None = None) -> jax.Array:
-    """Every member's Q on the shared input x ``[B, K]``: ``[N, B]``, as ``reference_q``; ``tile``
-    (default: ``TILES[dtype]``) says how the kernels split the work."""
+    """Every member's Q on the shared input x ``[B, K]``: ``[N, B]``, as ``EnsembleCritic.apply``
+    on the stacked parameters; ``tile`` (default: ``TILES[dtype]``) says how the kernels split the
+    work."""
     return _forward(layers, x, dtype, tile)
 
 

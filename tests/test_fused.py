@@ -35,7 +35,6 @@ def test_the_kernel_computes_every_members_q_as_the_critic_does(batch_size, tile
     got = fused.ensemble_q(fused.layers_of(params), x, "float32", tile)
     assert got.shape == expected.shape == (4, batch_size)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(fused.reference_q(fused.layers_of(params), x), expected, rtol=1e-5, atol=1e-5)
 
 
 def test_the_gradients_are_the_critics_in_the_action_and_in_the_parameters():
